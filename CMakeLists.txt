@@ -1,0 +1,69 @@
+cmake_minimum_required(VERSION 3.25)
+project(tele VERSION 0.1.0 LANGUAGES CXX)
+
+# tele: a real-time haptic tele-manipulation engine.
+# Each top-level folder is one library target with a tele:: alias; data flows
+# core -> {threads, net, drivers} -> config -> engine -> apps.
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE RelWithDebInfo CACHE STRING "Build type" FORCE)
+endif()
+
+set(TELE_TOP_LEVEL OFF)
+if(CMAKE_SOURCE_DIR STREQUAL PROJECT_SOURCE_DIR)
+  set(TELE_TOP_LEVEL ON)
+endif()
+
+option(TELE_WERROR "Treat warnings as errors" OFF)
+option(TELE_BUILD_TESTS "Build the test suite" ${TELE_TOP_LEVEL})
+option(TELE_BUILD_PERF "Build benchmarks and perf tools" ${TELE_TOP_LEVEL})
+set(TELE_SANITIZE "" CACHE STRING "Sanitizers: empty, 'address,undefined' or 'thread'")
+
+find_package(Threads REQUIRED)
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(Boost 1.74 REQUIRED)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_path(TOMLPP_INCLUDE_DIR toml++/toml.h REQUIRED)
+find_path(ASIO_INCLUDE_DIR asio.hpp REQUIRED)
+
+# Common compile options for our own targets.
+add_library(tele_options INTERFACE)
+target_compile_options(tele_options INTERFACE -Wall -Wextra -Wpedantic -Wshadow -Wconversion
+                                              -Wno-sign-conversion)
+if(TELE_WERROR)
+  target_compile_options(tele_options INTERFACE -Werror)
+endif()
+if(TELE_SANITIZE)
+  target_compile_options(tele_options INTERFACE -fsanitize=${TELE_SANITIZE} -fno-omit-frame-pointer
+                                                -fno-sanitize-recover=all)
+  target_link_options(tele_options INTERFACE -fsanitize=${TELE_SANITIZE})
+endif()
+
+add_library(tele_asio INTERFACE)
+target_include_directories(tele_asio SYSTEM INTERFACE ${ASIO_INCLUDE_DIR})
+target_compile_definitions(tele_asio INTERFACE ASIO_STANDALONE ASIO_NO_DEPRECATED)
+target_link_libraries(tele_asio INTERFACE Threads::Threads)
+
+add_subdirectory(core)
+add_subdirectory(threads)
+add_subdirectory(net)
+add_subdirectory(drivers)
+add_subdirectory(config)
+add_subdirectory(engine)
+add_subdirectory(apps)
+
+if(TELE_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(examples)
+  add_subdirectory(tests)
+endif()
+if(TELE_BUILD_PERF)
+  add_subdirectory(perf)
+endif()

@@ -1,0 +1,37 @@
+#include "tele/core/force_mapping.hpp"
+
+namespace tele {
+
+ForceMapping::ForceMapping(const ForceMappingParams& params)
+    : params_(params), R_device_base_(params.R_base_device.normalized().conjugate()) {}
+
+Vec3 ForceMapping::limitRate(const Vec3& wanted, double dt_s) noexcept {
+  if (params_.max_force_rate_N_per_s <= 0.0 || dt_s <= 0.0) return wanted;
+  const Vec3 step = wanted - last_;
+  const double max_step = params_.max_force_rate_N_per_s * dt_s;
+  const double n = step.norm();
+  if (n <= max_step) return wanted;
+  ++rate_limited_;
+  return last_ + step * (max_step / n);
+}
+
+Vec3 ForceMapping::map(const Wrench& w_sensor, const Quat& R_base_sensor, double dt_s) noexcept {
+  // Sensor frame -> base frame -> device frame, scaled; the torque is not renderable.
+  Vec3 f = params_.force_scale * (R_device_base_ * (R_base_sensor * w_sensor.force_N));
+  if (!f.allFinite()) f.setZero();
+  // Clamp the magnitude, keeping the direction.
+  const double n = f.norm();
+  if (n > params_.max_force_N) {
+    f *= params_.max_force_N / n;
+    ++clamped_;
+  }
+  last_ = limitRate(f, dt_s);
+  return last_;
+}
+
+Vec3 ForceMapping::fadeToZero(double dt_s) noexcept {
+  last_ = limitRate(Vec3::Zero(), dt_s);
+  return last_;
+}
+
+}  // namespace tele

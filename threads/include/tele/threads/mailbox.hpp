@@ -1,0 +1,62 @@
+// Latest-value mailbox: one writer publishes a state, any number of readers take the newest.
+//
+// A sequence lock over atomic words: write() never waits; read() retries only while a write is
+// in progress (a few ns) and never sees a torn value. For state such as the link estimate, the
+// newest hand pose or the peer address, where only the latest value matters.
+//
+//   tele::Mailbox<LinkEstimate> link;
+//   link.write(estimate);                    // writer, real-time safe
+//   LinkEstimate e; if (link.read(e)) ...    // reader, real-time safe; false until first write
+#pragma once
+
+#include <array>
+#include <atomic>
+#include <cstdint>
+#include <cstring>
+#include <type_traits>
+
+namespace tele {
+
+template <typename T>
+class Mailbox {
+  static_assert(std::is_trivially_copyable_v<T>, "mailbox values are copied bytewise");
+  static constexpr size_t kWords = (sizeof(T) + sizeof(uint64_t) - 1) / sizeof(uint64_t);
+
+ public:
+  // Publishes `v`. Single writer. Real-time safe.
+  void write(const T& v) noexcept {
+    std::array<uint64_t, kWords> buf{};
+    std::memcpy(buf.data(), &v, sizeof(T));
+    const uint64_t s = seq_.load(std::memory_order_relaxed);
+    seq_.store(s + 1, std::memory_order_relaxed);
+    std::atomic_thread_fence(std::memory_order_release);
+    for (size_t i = 0; i < kWords; ++i) words_[i].store(buf[i], std::memory_order_relaxed);
+    seq_.store(s + 2, std::memory_order_release);
+  }
+
+  // Copies the newest value into `out`; false if nothing was ever written. Real-time safe.
+  [[nodiscard]] bool read(T& out) const noexcept {
+    std::array<uint64_t, kWords> buf{};
+    for (;;) {
+      const uint64_t s1 = seq_.load(std::memory_order_acquire);
+      if (s1 == 0) return false;
+      if (s1 & 1u) continue;
+      for (size_t i = 0; i < kWords; ++i) buf[i] = words_[i].load(std::memory_order_relaxed);
+      std::atomic_thread_fence(std::memory_order_acquire);
+      if (seq_.load(std::memory_order_relaxed) == s1) break;
+    }
+    std::memcpy(&out, buf.data(), sizeof(T));
+    return true;
+  }
+
+  // Number of writes so far; changes when a new value is published.
+  [[nodiscard]] uint64_t version() const noexcept {
+    return seq_.load(std::memory_order_acquire) / 2;
+  }
+
+ private:
+  std::atomic<uint64_t> seq_{0};
+  std::array<std::atomic<uint64_t>, kWords> words_{};
+};
+
+}  // namespace tele
