@@ -1,0 +1,9 @@
+add_library(tele_engine STATIC
+  src/master_engine.cpp
+  src/slave_engine.cpp
+  src/phase_aligner.cpp
+  src/sim_setup.cpp)
+add_library(tele::engine ALIAS tele_engine)
+target_include_directories(tele_engine PUBLIC include)
+target_link_libraries(tele_engine PUBLIC tele::config tele::drivers tele::net tele::threads tele::core
+                      PRIVATE tele_options)

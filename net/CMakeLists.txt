@@ -1,0 +1,8 @@
+add_library(tele_net STATIC
+  src/wire.cpp
+  src/udp_channel.cpp
+  src/clock_sync.cpp
+  src/link_emulator.cpp)
+add_library(tele::net ALIAS tele_net)
+target_include_directories(tele_net PUBLIC include)
+target_link_libraries(tele_net PUBLIC tele::core tele_asio nlohmann_json::nlohmann_json PRIVATE tele_options)

@@ -19,11 +19,32 @@ endfunction()
 tele_add_test(test_core
   SOURCES core/test_histogram.cpp core/test_teleop_mapping.cpp core/test_force_mapping.cpp
   LIBS tele::core)
+# Real-time guard (support/rt_guard.hpp): malloc/lock/wait/write interposers that count calls
+# made inside tele real-time sections. Link it into a test executable, never into a library.
+add_library(tele_rt_guard OBJECT support/rt_guard.cpp)
+target_include_directories(tele_rt_guard PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(tele_rt_guard PUBLIC tele::threads ${CMAKE_DL_LIBS} PRIVATE tele_options)
+
 tele_add_test(test_threads
   SOURCES threads/test_spsc_ring.cpp threads/test_mailbox.cpp threads/test_periodic_thread.cpp
-          threads/test_rt_log.cpp
-  LIBS tele::threads LABELS threaded)
+          threads/test_rt_log.cpp threads/test_rt_guard.cpp
+  LIBS tele::threads tele_rt_guard LABELS threaded)
 tele_add_test(test_drivers
   SOURCES drivers/test_kinematics.cpp drivers/test_sim_arm.cpp drivers/test_sim_fts.cpp
           drivers/test_scripted_operator.cpp
   LIBS tele::drivers)
+tele_add_test(test_net
+  SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
+  LIBS tele::net LABELS threaded)
+tele_add_test(test_config
+  SOURCES config/test_profile.cpp
+  LIBS tele::config)
+tele_add_test(test_engine
+  SOURCES engine/test_phase_aligner.cpp engine/test_engines.cpp
+  LIBS tele::engine tele_rt_guard LABELS threaded)
+tele_add_test(test_integration
+  SOURCES integration/test_processes.cpp
+  LIBS tele::net tele::core LABELS "threaded;integration")
+target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
+add_dependencies(test_integration tele-demo tele-master tele-slave tele-link)
+set_tests_properties(test_integration PROPERTIES TIMEOUT 300)

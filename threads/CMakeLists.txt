@@ -1,7 +1,8 @@
 add_library(tele_threads STATIC
   src/realtime.cpp
   src/periodic_thread.cpp
-  src/rt_log.cpp)
+  src/rt_log.cpp
+  src/signals.cpp)
 add_library(tele::threads ALIAS tele_threads)
 target_include_directories(tele_threads PUBLIC include)
 target_link_libraries(tele_threads PUBLIC tele::core spdlog::spdlog Threads::Threads PRIVATE tele_options)

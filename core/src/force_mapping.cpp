@@ -6,7 +6,8 @@ ForceMapping::ForceMapping(const ForceMappingParams& params)
     : params_(params), R_device_base_(params.R_base_device.normalized().conjugate()) {}
 
 Vec3 ForceMapping::limitRate(const Vec3& wanted, double dt_s) noexcept {
-  if (params_.max_force_rate_N_per_s <= 0.0 || dt_s <= 0.0) return wanted;
+  // !(dt_s > 0) also catches a NaN dt, which would otherwise latch NaN into last_ for good.
+  if (params_.max_force_rate_N_per_s <= 0.0 || !(dt_s > 0.0)) return wanted;
   const Vec3 step = wanted - last_;
   const double max_step = params_.max_force_rate_N_per_s * dt_s;
   const double n = step.norm();

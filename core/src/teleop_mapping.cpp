@@ -14,6 +14,11 @@ void TeleopMapping::anchor(const Pose& X_device_stylus) noexcept {
   ++reindex_count_;
 }
 
+void TeleopMapping::reanchor(const Pose& X_base_hand) noexcept {
+  target_ = X_base_hand;
+  anchored_ = false;
+}
+
 Pose TeleopMapping::update(const Pose& X_device_stylus, uint32_t buttons) noexcept {
   const bool clutch = (buttons & kButtonClutch) != 0;
   // Clutch held: hold the target; on release, re-anchor so motion resumes without a jump.

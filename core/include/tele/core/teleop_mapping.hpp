@@ -28,6 +28,10 @@ class TeleopMapping {
   // Hand target for this stylus pose and these buttons. Real-time safe.
   Pose update(const Pose& X_device_stylus, uint32_t buttons) noexcept;
 
+  // Takes `X_base_hand` (the hand's actual pose) as the target and re-anchors the stylus to it at
+  // the next update, e.g. when the slave reports its pose after (re)connecting. Real-time safe.
+  void reanchor(const Pose& X_base_hand) noexcept;
+
   [[nodiscard]] const Pose& target() const noexcept { return target_; }
   [[nodiscard]] bool clutched() const noexcept { return clutched_; }
   // Number of re-indexing events (clutch releases plus the first anchor).

@@ -38,7 +38,8 @@ class ScriptedOperator final : public HapticDevice {
   void writeForce(const Vec3& f_device_N, int64_t now_ns) noexcept override;
   [[nodiscard]] double maxForceN() const noexcept override { return params_.max_force_N; }
 
-  // Where the script is at `t_s` seconds after its first read (base frame hand target).
+  // Where the script is at `t_s` seconds after its first read (base frame hand target, tremor
+  // included: exactly home + position_scale * read().p). Real-time safe.
   [[nodiscard]] Pose scriptedHandPose(double t_s) const noexcept;
   [[nodiscard]] Phase phaseAt(double t_s) const noexcept;
   [[nodiscard]] double cycleDurationS() const noexcept;
@@ -50,10 +51,16 @@ class ScriptedOperator final : public HapticDevice {
  private:
   struct Waypoint {
     Vec3 p_base;
-    double t_s;  // arrival time from cycle start
-    Phase phase; // the phase that ends at this waypoint
+    double t_s;        // arrival time from cycle start
+    double t_leave_s;  // departure time (after the dwell), >= t_s
+    Phase phase;       // the phase that ends at this waypoint (segment to it, and its dwell)
   };
   static constexpr int kWaypoints = 10;
+
+  // Seconds into the current cycle; negative once a non-repeating script is done.
+  [[nodiscard]] double cycleTime(double t_s) const noexcept;
+  // Seeded stylus tremor (device frame, m) at `t_s` after the first read.
+  [[nodiscard]] Vec3 tremor(double t_s) const noexcept;
 
   ScriptedOperatorParams params_;
   std::array<Waypoint, kWaypoints> waypoints_{};

@@ -24,7 +24,8 @@ inline constexpr size_t kCacheLine = 64;
 
 template <typename T>
 class SpscRing {
-  static_assert(std::is_nothrow_copy_assignable_v<T>, "ring elements are copied without throwing");
+  static_assert(std::is_copy_assignable_v<T> && std::is_default_constructible_v<T>,
+                "ring elements are preallocated and copied in");
 
  public:
   // Capacity is rounded up to a power of two (at least 2).

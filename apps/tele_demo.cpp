@@ -1,0 +1,187 @@
+// tele-demo: a whole session on one machine. Starts tele-slave, tele-link and tele-master as
+// processes on loopback with one profile, shows the master's live status, stops them cleanly
+// after --duration seconds and prints a summary from their metrics files.
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+
+#include "app_support.hpp"
+#include "child_process.hpp"
+#include "tele/config/cli.hpp"
+#include "tele/core/error.hpp"
+#include "tele/core/metrics_json.hpp"
+
+namespace fs = std::filesystem;
+using tele::app::ChildProcess;
+using tele::app::fixed;
+
+namespace {
+
+std::string tail(const std::string& path, size_t lines) {
+  std::ifstream in(path);
+  std::vector<std::string> all;
+  for (std::string l; std::getline(in, l);) all.push_back(l);
+  std::string out;
+  for (size_t i = all.size() > lines ? all.size() - lines : 0; i < all.size(); ++i) {
+    out += "    " + all[i] + "\n";
+  }
+  return out;
+}
+
+// Waits for the child's "ready" line; throws with its log when it exits or times out.
+void waitReady(ChildProcess& c, const std::string& log, std::ofstream& out_log) {
+  const int64_t deadline = tele::nowNs() + tele::sToNs(15.0);
+  while (tele::nowNs() < deadline) {
+    c.waitReadable(0.05);
+    for (const auto& line : c.readLines()) {
+      out_log << line << "\n";
+      if (line.find(": ready") != std::string::npos) return;
+    }
+    int code = 0;
+    if (c.exited(code)) {
+      throw tele::Error(c.name() + " exited with code " + std::to_string(code) +
+                        " during start-up; its log " + log + " ends:\n" + tail(log, 5));
+    }
+  }
+  throw tele::Error(c.name() + " did not become ready within 15 s; see " + log);
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  tele::StopSignals stop;
+  CLI::App app{"tele-demo: runs slave, link emulator and master on loopback with one profile",
+               "tele-demo"};
+  tele::CommonArgs args;
+  args.duration_s = 10.0;
+  tele::addCommonOptions(app, args);
+  std::string dir = "demo-out";
+  app.add_option("--metrics-dir", dir, "Where master.json, slave.json, link.json and logs go")
+      ->capture_default_str();
+  return tele::runMain(argc, argv, app, [&] {
+    // Validate everything before any process starts.
+    const tele::Profile p = args.load();
+    if (args.print_profile) {
+      std::cout << tele::dumpProfile(p);
+      return 0;
+    }
+    if (args.duration_s <= 0) throw tele::ConfigError("--duration must be positive for tele-demo");
+    fs::create_directories(dir);
+    const fs::path bin = fs::read_symlink("/proc/self/exe").parent_path();
+    std::vector<std::string> common = {"--profile", args.profile};
+    for (const auto& s : args.sets) {
+      common.push_back("--set");
+      common.push_back(s);
+    }
+    auto argvFor = [&](const std::string& exe, const std::string& side,
+                       std::vector<std::string> extra) {
+      std::vector<std::string> a = {(bin / exe).string()};
+      a.insert(a.end(), common.begin(), common.end());
+      a.insert(a.end(), {"--metrics-out", (fs::path(dir) / (side + ".json")).string()});
+      a.insert(a.end(), extra.begin(), extra.end());
+      return a;
+    };
+    auto logOf = [&](const std::string& side) { return (fs::path(dir) / (side + ".log")).string(); };
+    for (const char* side : {"slave", "link", "master"}) {
+      fs::remove(fs::path(dir) / (std::string(side) + ".json"));
+      std::ofstream(logOf(side), std::ios::trunc);
+    }
+    std::ofstream slave_out(logOf("slave"), std::ios::app);
+    std::ofstream link_out(logOf("link"), std::ios::app);
+    std::ofstream master_out(logOf("master"), std::ios::app);
+
+    std::cout << "tele-demo: profile " << p.profile.name << " (" << p.profile.source << "), link "
+              << (p.link.enabled ? fixed(p.link.to_slave.delay_ms, 2) + " ms one way, jitter " +
+                                       fixed(p.link.to_slave.jitter_ms, 2) + " ms"
+                                 : std::string("off (direct)"))
+              << ", " << fixed(args.duration_s, 1) << " s" << std::endl;
+
+    // Start slave, link and master in that order, each once the previous is ready.
+    auto slave = std::make_unique<ChildProcess>("tele-slave", argvFor("tele-slave", "slave", {}),
+                                                logOf("slave"));
+    waitReady(*slave, logOf("slave"), slave_out);
+    std::unique_ptr<ChildProcess> link;
+    if (p.link.enabled) {
+      link = std::make_unique<ChildProcess>("tele-link", argvFor("tele-link", "link", {}),
+                                            logOf("link"));
+      waitReady(*link, logOf("link"), link_out);
+    }
+    auto master = std::make_unique<ChildProcess>(
+        "tele-master", argvFor("tele-master", "master", {"--status", "1"}), logOf("master"));
+    waitReady(*master, logOf("master"), master_out);
+
+    // Live status from the master; any side that dies ends the demo.
+    const bool tty = isatty(STDOUT_FILENO) != 0;
+    std::string failed;
+    auto relay = [&] {
+      for (const auto& line : master->readLines()) {
+        master_out << line << "\n";
+        if (line.rfind("status: ", 0) == 0) {
+          if (tty) std::cout << "\r\033[K" << line.substr(8) << std::flush;
+          else std::cout << line.substr(8) << "\n" << std::flush;
+        }
+      }
+      for (auto* c : {slave.get(), link.get()}) {
+        if (!c) continue;
+        for (const auto& line : c->readLines()) (c == slave.get() ? slave_out : link_out) << line << "\n";
+      }
+    };
+    const int64_t t_end = tele::nowNs() + tele::sToNs(args.duration_s);
+    while (tele::nowNs() < t_end && !stop.wait(0.0)) {
+      master->waitReadable(std::min(0.2, tele::nsToS(t_end - tele::nowNs())));
+      relay();
+      int code = 0;
+      for (auto* c : {slave.get(), link.get(), master.get()}) {
+        if (c && c->exited(code)) failed = c->name() + " exited early with code " + std::to_string(code);
+      }
+      if (!failed.empty()) break;
+    }
+    if (tty) std::cout << "\n";
+
+    // Stop master first (it reports the FT path), then the link, then the slave.
+    int worst = 0;
+    for (auto* c : {master.get(), link.get(), slave.get()}) {
+      if (!c) continue;
+      const int code = c->terminate(10.0);
+      relay();
+      if (code != 0) {
+        worst = 1;
+        std::cerr << "tele-demo: " << c->name() << " ended with code " << code << "\n";
+      }
+    }
+    if (!failed.empty()) throw tele::Error(failed + "; see the logs in " + dir);
+
+    // Summary from the metrics files.
+    const auto m = tele::readJsonFile((fs::path(dir) / "master.json").string());
+    const auto s = tele::readJsonFile((fs::path(dir) / "slave.json").string());
+    const auto& d = m["ft_delay_ms"];
+    const double link_ms = p.link.enabled ? p.link.to_master.delay_ms : 0.0;
+    std::cout << "== summary: profile " << p.profile.name << ", " << fixed(m["duration_s"], 1)
+              << " s ==\n"
+              << "FT delay, sensing to force on the hand: p50 " << fixed(d["p50"], 3) << " ms, p90 "
+              << fixed(d["p90"], 3) << ", p99 " << fixed(d["p99"], 3) << ", p99.9 "
+              << fixed(d["p999"], 3) << ", max " << fixed(d["max"], 3) << " (" << d["count"]
+              << " samples)\n"
+              << "  over the emulated one-way delay of " << fixed(link_ms, 2) << " ms: p50 +"
+              << fixed(d["p50"].get<double>() - link_ms, 3) << " ms, p99 +"
+              << fixed(d["p99"].get<double>() - link_ms, 3) << " ms\n"
+              << "FT samples: sent " << s["ft_samples_sent"] << ", received "
+              << m["ft_samples_received"] << ", lost " << m["ft_samples_lost"] << "\n"
+              << "Commands: sent " << m["commands_sent"] << ", received by the slave "
+              << s["commands_received"] << ", applied " << s["commands_applied"] << "\n"
+              << "Force on the hand: last " << m["force"]["last_N"] << " N, clamped "
+              << m["force"]["clamped"] << " times\n"
+              << "Link: RTT " << fixed(m["link"]["rtt_ms"], 2) << " ms, clock offset "
+              << fixed(m["link"]["clock_offset_ms"], 3) << " ms, state " << m["link"]["state"]
+              << "\n"
+              << "Wake latency p99: haptic " << fixed(m["haptic_wake_latency_us"]["p99"], 1)
+              << " us, slave control " << fixed(s["control_wake_latency_us"]["p99"], 1) << " us\n"
+              << "Rejected datagrams: master " << m["rejected"]["total"] << ", slave "
+              << s["rejected"]["total"] << "\n"
+              << "Metrics and logs: " << dir << "/{master,slave,link}.{json,log}" << std::endl;
+    return worst;
+  });
+}

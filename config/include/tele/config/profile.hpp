@@ -1,0 +1,154 @@
+// Profiles: one named, versioned TOML file describes a whole session (link, both sides, devices),
+// so tele-demo, tele-master, tele-slave and tele-link all read the same one.
+//
+// Profiles live in config/profiles/ and are also compiled into the binaries, so `--profile
+// default` works with no file around. Any key may be overridden with `--set section.key=value`.
+// Every key is declared once in a schema (type, range, destination field); an unknown key, a
+// wrong type or an out-of-range value is refused with a ConfigError that names the key and the
+// file, before anything starts. Keys absent from a profile keep the engine defaults below,
+// which are the values of the `default` profile.
+//
+//   tele::Profile p = tele::loadProfile("default", {"link.delay_ms=20"});
+//   double d = p.link.to_slave.delay_ms;
+#pragma once
+
+#include <array>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "tele/net/link_emulator.hpp"
+
+namespace tele {
+
+struct ProfileInfo {
+  std::string name = "default";
+  int version = 1;
+  std::string description = "Simulated devices on loopback over an emulated 1000 km link";
+  std::string source;  // file path or "embedded:NAME"; set by the loader
+};
+
+// The default profile's link in each direction: 5 ms one way with 0.5 ms jitter.
+inline net::LinkDirectionParams defaultLinkDirection() {
+  net::LinkDirectionParams d;
+  d.delay_ms = 5.0;
+  d.jitter_ms = 0.5;
+  return d;
+}
+
+struct LinkConfig {
+  bool enabled = true;            // false: the master talks to the slave directly
+  std::string host = "127.0.0.1"; // where tele-link listens
+  uint16_t master_port = 47020;   // master-facing port of the control channel
+  uint64_t seed = 1;
+  // Resolved per direction from the [link] keys and their [link.to_slave] / [link.to_master]
+  // overrides.
+  net::LinkDirectionParams to_slave = defaultLinkDirection();
+  net::LinkDirectionParams to_master = defaultLinkDirection();
+};
+
+struct NetConfig {
+  std::string slave_host = "127.0.0.1";
+  uint16_t slave_control_port = 47010;
+  std::string master_host = "127.0.0.1";  // the master binds here
+  uint16_t master_control_port = 0;       // 0: any free port
+  double heartbeat_ms = 20.0;
+  double clock_sync_ms = 100.0;
+  double link_timeout_ms = 100.0;  // no valid datagram for this long: link state "down"
+};
+
+struct RealtimeSettings {
+  bool enforce = false;      // a refused priority, affinity or mlockall is fatal
+  bool lock_memory = true;
+  int haptic_priority = 80;  // master haptic loop, SCHED_FIFO
+  int control_priority = 80; // slave control loop
+  int receive_priority = 60; // network-receive threads
+  int link_priority = 70;    // tele-link relay thread
+  std::vector<int> haptic_cpus;   // empty: any CPU
+  std::vector<int> control_cpus;
+};
+
+struct MasterConfig {
+  double haptic_rate_hz = 1000.0;
+  std::string device = "scripted";
+  double position_scale = 3.0;
+  std::array<double, 3> device_rpy_deg{0.0, 0.0, 0.0};  // device frame in the base frame
+  bool map_orientation = true;
+  double force_scale = 0.25;
+  double max_force_N = 3.3;
+  double max_force_rate_N_per_s = 2000.0;
+  bool phase_align = true;        // align the haptic tick to the FT stream's arrival phase
+  double phase_margin_us = 100.0; // tick this long after the typical arrival
+  int command_divider = 1;        // send a command every N haptic ticks
+};
+
+struct SlaveConfig {
+  double control_rate_hz = 1000.0;
+  double clock_offset_ms = 0.0;  // simulated clock offset of the slave machine
+};
+
+struct ArmConfig {
+  std::string model = "sim";
+  double motion_a_s_per_mm = 0.022765;
+  double motion_b_s = 0.457812;
+  double motion_noise_s = 0.0;
+  uint64_t seed = 1;
+};
+
+struct FtsConfig {
+  std::string model = "sim";
+  double rate_hz = 1000.0;
+  double stiffness_N_per_m = 3000.0;
+  double damping_Ns_per_m = 30.0;
+  double friction = 0.3;
+  double tip_radius_m = 0.01;
+  double noise_N = 0.02;
+  double noise_Nm = 0.002;
+  std::array<double, 3> bias_N{0.0, 0.0, 0.0};
+  std::array<double, 3> bias_Nm{0.0, 0.0, 0.0};
+  int tare_samples = 200;  // averaged at start to remove the bias; 0: no tare
+  uint64_t seed = 2;
+};
+
+struct OperatorConfig {
+  uint64_t seed = 1;
+  double press_depth_m = 0.004;
+  double time_scale = 1.0;
+  double tremor_m = 0.0002;
+  bool repeat = true;
+};
+
+struct LogConfig {
+  std::string level = "info";
+};
+
+struct Profile {
+  ProfileInfo profile;
+  LinkConfig link;
+  NetConfig net;
+  RealtimeSettings realtime;
+  MasterConfig master;
+  SlaveConfig slave;
+  ArmConfig arm;
+  FtsConfig fts;
+  OperatorConfig op;
+  LogConfig log;
+};
+
+// Loads a profile by name (compiled in) or path (contains '/' or ends in .toml), then applies
+// `overrides` ("section.key=value"). Throws tele::ConfigError.
+Profile loadProfile(const std::string& name_or_path, const std::vector<std::string>& overrides = {});
+
+// Parses profile text; `source` names it in errors.
+Profile parseProfile(const std::string& toml_text, const std::string& source,
+                     const std::vector<std::string>& overrides = {});
+
+// Names of the compiled-in profiles.
+std::vector<std::string> builtinProfileNames();
+// Text of a compiled-in profile, or nullopt.
+std::optional<std::string> builtinProfileText(const std::string& name);
+
+// Every key of the schema with its current value, as TOML (sections and keys sorted).
+std::string dumpProfile(const Profile& p);
+
+}  // namespace tele

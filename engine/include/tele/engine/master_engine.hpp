@@ -1,0 +1,75 @@
+// The master side as a library: the operator's haptic device in, commands out to the slave, the
+// slave's force-torque samples back onto the operator's hand.
+//
+// Threads (all created by start(), joined by stop()):
+//   haptic   periodic at master.haptic_rate_hz (SCHED_FIFO): reads the device, maps the stylus
+//            to a hand target and sends the command, takes the newest FT sample from the
+//            receive ring, maps it to a device force, writes it and stamps that moment;
+//            real-time safe after start (no allocation, lock, blocking call or exception).
+//   net-rx   Asio on the control socket: decodes and validates every datagram, pushes FT
+//            samples (in order only) into the SPSC ring, answers clock sync, tracks the link;
+//            sends heartbeats and clock pings on timers.
+//   rt-log   drains the haptic thread's lock-free log ring.
+//
+// An integrator constructs it with its own HapticDevice and a Profile, and reads metrics():
+//
+//   tele::MasterEngine master(profile, my_device);
+//   master.start();
+//   ... master.status() ...
+//   master.stop();
+//   nlohmann::json m = master.metrics();
+#pragma once
+
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "tele/config/profile.hpp"
+#include "tele/drivers/haptic_device.hpp"
+
+namespace tele {
+
+// A live summary for status lines (over the last status() call's window).
+struct MasterStatus {
+  double ft_delay_ms_p50 = 0.0;  // window since the previous status() call
+  double ft_delay_ms_p99 = 0.0;
+  uint64_t ft_samples = 0;       // in the window
+  double force_N = 0.0;          // magnitude of the force being rendered
+  double rtt_ms = 0.0;
+  double clock_offset_ms = 0.0;
+  bool clock_synced = false;
+  std::string link_state;        // "connecting", "up", "down"
+  double ft_age_ms = 0.0;        // age of the newest FT sample (master clock)
+  uint64_t ft_lost = 0;          // since start
+};
+
+class MasterEngine {
+ public:
+  // `device` must outlive the engine. Throws tele::ConfigError on inconsistent settings.
+  MasterEngine(const Profile& profile, HapticDevice& device);
+  ~MasterEngine();
+  MasterEngine(const MasterEngine&) = delete;
+  MasterEngine& operator=(const MasterEngine&) = delete;
+
+  // Opens the device, binds the socket, starts the threads. Throws tele::Error (port in use,
+  // device refused, enforced real-time request refused). Not real-time.
+  void start();
+  // Stops and joins all threads, releases the device. Idempotent.
+  void stop();
+
+  // Thread-safe; allocates. Not for real-time threads.
+  [[nodiscard]] MasterStatus status();
+  // Every metric as JSON. Complete and consistent after stop(); while running, counters may lag
+  // one another (status() is the cheap live view).
+  [[nodiscard]] nlohmann::json metrics() const;
+  // The local port of the control socket (after start()).
+  [[nodiscard]] uint16_t controlPort() const;
+
+ public:
+  struct Impl;
+
+ private:
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace tele

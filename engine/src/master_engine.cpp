@@ -1,0 +1,426 @@
+#include "tele/engine/master_engine.hpp"
+
+#include <asio/steady_timer.hpp>
+#include <cmath>
+#include <future>
+#include <thread>
+
+#include "side_common.hpp"
+#include "tele/core/error.hpp"
+#include "tele/core/force_mapping.hpp"
+#include "tele/core/histogram.hpp"
+#include "tele/core/metrics_json.hpp"
+#include "tele/core/teleop_mapping.hpp"
+#include "tele/engine/phase_aligner.hpp"
+#include "tele/net/clock_sync.hpp"
+#include "tele/net/udp_channel.hpp"
+#include "tele/threads/mailbox.hpp"
+#include "tele/threads/rt_log.hpp"
+#include "tele/threads/spsc_ring.hpp"
+
+namespace tele {
+
+namespace {
+
+struct FtArrival {
+  net::FtSampleMsg sample;
+  int64_t arrival_ns = 0;  // master clock, when the receive thread took it off the socket
+};
+
+Quat rpyDeg(const std::array<double, 3>& rpy) {
+  constexpr double k = 3.14159265358979323846 / 180.0;
+  return Quat(Eigen::AngleAxisd(rpy[2] * k, Vec3::UnitZ()) *
+              Eigen::AngleAxisd(rpy[1] * k, Vec3::UnitY()) *
+              Eigen::AngleAxisd(rpy[0] * k, Vec3::UnitX()));
+}
+
+TeleopParams teleopParams(const Profile& p) {
+  return TeleopParams{p.master.position_scale, rpyDeg(p.master.device_rpy_deg),
+                      p.master.map_orientation};
+}
+
+ForceMappingParams forceParams(const Profile& p, double device_max_N) {
+  return ForceMappingParams{p.master.force_scale, std::min(p.master.max_force_N, device_max_N),
+                            p.master.max_force_rate_N_per_s, rpyDeg(p.master.device_rpy_deg)};
+}
+
+void bump(std::atomic<uint64_t>& a) noexcept {
+  a.store(a.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+}
+
+}  // namespace
+
+struct MasterEngine::Impl {
+  Impl(const Profile& profile, HapticDevice& device)
+      : p(profile),
+        dev(device),
+        period_ns(static_cast<int64_t>(std::llround(1e9 / profile.master.haptic_rate_hz))),
+        mapping(teleopParams(profile), Pose{}),
+        fmap(forceParams(profile, device.maxForceN())),
+        aligner(period_ns, static_cast<int64_t>(profile.master.phase_margin_us * 1e3),
+                profile.master.phase_align),
+        link(profile.net.link_timeout_ms) {}
+
+  // ---- haptic thread (real-time) -------------------------------------------------------------
+
+  // One servo tick: device in, command out, newest FT sample rendered. Real-time safe.
+  int64_t hapticTick(const TickInfo& t) noexcept {
+    const int64_t now = t.wake_ns;
+    const HapticSample hs = dev.read(now);
+
+    // The mapping anchors to the hand pose the slave reports, so the arm never jumps.
+    if (!anchored) {
+      Pose hand;
+      if (slave_hand.read(hand)) {
+        mapping.reanchor(hand);
+        anchored = true;
+      }
+    }
+    if (anchored) {
+      const Pose target = mapping.update(hs.X_device_stylus, hs.buttons);
+      hand_target.write(target);
+      if (t.index % static_cast<uint64_t>(p.master.command_divider) == 0) {
+        sendCommand(target, hs.buttons);
+      }
+    }
+
+    // Take every sample that arrived since the last tick; only the newest is rendered.
+    bool fresh = false;
+    FtArrival a;
+    while (ft_ring.tryPop(a)) {
+      if (fresh) bump(ft_superseded);
+      newest = a;
+      fresh = true;
+    }
+    if (fresh) have_sample = true;
+
+    // Keep re-mapping the newest sample so the rate limit ramps towards it.
+    const double dt_s = static_cast<double>(period_ns) * 1e-9;
+    const Vec3 f = have_sample ? fmap.map(newest.sample.w_sensor, newest.sample.R_base_sensor, dt_s)
+                               : fmap.fadeToZero(dt_s);
+    dev.writeForce(f, now);
+    const int64_t t_written = nowNs();
+
+    // FT delay: sensing (slave clock, translated) to the moment this force was written.
+    if (fresh) {
+      net::ClockEstimate ce;
+      if (clock.read(ce) && ce.valid) {
+        const int64_t sensed_master = newest.sample.sensed_ns - ce.offset_ns;
+        ft_delay_ns.record(t_written - sensed_master);
+        newest_sensed_master_ns.store(sensed_master, std::memory_order_relaxed);
+      } else {
+        bump(ft_unsynced);
+      }
+    }
+    for (int i = 0; i < 3; ++i) force_N[static_cast<size_t>(i)].store(f[i], std::memory_order_relaxed);
+    return aligner.onTick(t.deadline_ns, fresh, newest.arrival_ns);
+  }
+
+  void sendCommand(const Pose& target, uint32_t buttons) noexcept {
+    std::array<uint8_t, net::kMaxDatagram> buf;
+    const net::Header h{net::MsgType::kCommand, ++command_seq, nowNs()};
+    const size_t n = net::encode(h, net::CommandMsg{target, buttons}, buf);
+    if (channel->sendTo({buf.data(), n}, peer)) {
+      bump(commands_sent);
+    } else if (command_fail_logged++ == 0) {
+      rtlog.warn("command send failed (seq {})", command_seq);
+    }
+  }
+
+  // ---- network-receive thread ----------------------------------------------------------------
+
+  void onDatagram(std::span<const uint8_t> d, const net::PeerAddress& from, int64_t t_ns) {
+    net::Message m;
+    const net::DecodeError e = net::decode(d, m);
+    if (e != net::DecodeError::kOk) {
+      rejects.count(e);
+      return;
+    }
+    if (!(from == peer)) {
+      bump(unexpected_peer);
+      return;
+    }
+    link.heard(t_ns);
+    if (const auto* s = std::get_if<net::FtSampleMsg>(&m.payload)) {
+      onFtSample(*s, t_ns);
+    } else if (const auto* pong = std::get_if<net::ClockPongMsg>(&m.payload)) {
+      if (sync.addSample(pong->t1_ns, pong->t2_ns, pong->t3_ns, t_ns)) clock.write(sync.estimate());
+    } else if (const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
+               hb && hb->role == net::Role::kSlave) {
+      slave_hand.write(hb->X_base_hand);
+      last_seq_from_slave = m.header.seq;
+    } else {
+      bump(wrong_direction);
+    }
+  }
+
+  // Only samples newer than every one before reach the haptic loop.
+  void onFtSample(const net::FtSampleMsg& s, int64_t t_ns) {
+    if (ft_have_first && s.sample_index <= ft_highest) {
+      bump(ft_out_of_order);
+      return;
+    }
+    if (!ft_have_first) {
+      ft_first = s.sample_index;
+      ft_have_first = true;
+    }
+    ft_highest = s.sample_index;
+    ft_accepted.store(ft_accepted.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+    ft_lost.store(ft_highest - ft_first + 1 - ft_accepted.load(std::memory_order_relaxed),
+                  std::memory_order_relaxed);
+    if (!ft_ring.tryPush(FtArrival{s, t_ns})) bump(ft_ring_overflow);
+  }
+
+  void sendHeartbeat() {
+    net::HeartbeatMsg hb{net::Role::kMaster, last_seq_from_slave, Pose{}};
+    Pose target;
+    if (hand_target.read(target)) hb.X_base_hand = target;
+    sendFromNet(hb);
+    arm(heartbeat_timer, p.net.heartbeat_ms, [this] { sendHeartbeat(); });
+  }
+
+  void sendPing() {
+    const int64_t t1 = nowNs();
+    sendFromNet(net::ClockPingMsg{++ping_id, t1}, t1);
+    // Ping fast until the filter window is full, then at the configured period.
+    const double next_ms = sync.estimate().samples < net::ClockSync::kWindow
+                               ? std::min(20.0, p.net.clock_sync_ms)
+                               : p.net.clock_sync_ms;
+    arm(ping_timer, next_ms, [this] { sendPing(); });
+  }
+
+  void sendFromNet(const net::Payload& payload, int64_t t_ns = 0) {
+    std::array<uint8_t, net::kMaxDatagram> buf;
+    const net::Header h{net::typeOf(payload), ++net_seq, t_ns ? t_ns : nowNs()};
+    const size_t n = net::encode(h, payload, buf);
+    channel->sendTo({buf.data(), n}, peer);
+  }
+
+  template <typename F>
+  void arm(asio::steady_timer& timer, double ms, F f) {
+    timer.expires_after(std::chrono::nanoseconds(msToNs(ms)));
+    timer.async_wait([f](asio::error_code ec) {
+      if (!ec) f();
+    });
+  }
+
+  // ---- state ---------------------------------------------------------------------------------
+
+  Profile p;
+  HapticDevice& dev;
+  int64_t period_ns;
+  asio::io_context io;
+  std::unique_ptr<net::UdpChannel> channel;
+  net::PeerAddress peer;
+  asio::steady_timer heartbeat_timer{io};
+  asio::steady_timer ping_timer{io};
+  std::thread net_thread;
+  std::unique_ptr<PeriodicThread> haptic;
+  RtLog rtlog;
+  RtLogDrain drain;
+  bool memory_locked = false;
+  bool started = false;
+  int64_t t_start_ns = 0;
+  int64_t t_stop_ns = 0;
+
+  // Hand-offs between the threads.
+  SpscRing<FtArrival> ft_ring{1024};
+  Mailbox<net::ClockEstimate> clock;
+  Mailbox<Pose> slave_hand;
+  Mailbox<Pose> hand_target;
+
+  // Haptic-thread state.
+  TeleopMapping mapping;
+  ForceMapping fmap;
+  PhaseAligner aligner;
+  bool anchored = false;
+  bool have_sample = false;
+  FtArrival newest;
+  uint32_t command_seq = 0;
+  uint64_t command_fail_logged = 0;
+  Histogram ft_delay_ns;
+  std::atomic<uint64_t> commands_sent{0};
+  std::atomic<uint64_t> ft_superseded{0};
+  std::atomic<uint64_t> ft_unsynced{0};
+  std::atomic<int64_t> newest_sensed_master_ns{0};
+  std::array<std::atomic<double>, 3> force_N{};
+
+  // Receive-thread state.
+  net::ClockSync sync;
+  net::RejectCounters rejects;
+  detail::LinkWatch link;
+  uint32_t net_seq = 0;
+  uint32_t ping_id = 0;
+  uint32_t last_seq_from_slave = 0;
+  std::atomic<uint64_t> wrong_direction{0};
+  std::atomic<uint64_t> unexpected_peer{0};
+  bool ft_have_first = false;
+  uint64_t ft_first = 0;
+  uint64_t ft_highest = 0;
+  std::atomic<uint64_t> ft_accepted{0};
+  std::atomic<uint64_t> ft_lost{0};
+  std::atomic<uint64_t> ft_out_of_order{0};
+  std::atomic<uint64_t> ft_ring_overflow{0};
+
+  // Status window.
+  HistogramSnapshot status_snap;
+};
+
+MasterEngine::MasterEngine(const Profile& profile, HapticDevice& device)
+    : impl_(std::make_unique<Impl>(profile, device)) {}
+
+MasterEngine::~MasterEngine() { stop(); }
+
+void MasterEngine::start() {
+  Impl& m = *impl_;
+  if (m.started) return;
+  const Profile& p = m.p;
+
+  // Where commands go: the link emulator when it is in the path, else the slave itself.
+  m.peer = p.link.enabled ? net::resolvePeer(p.link.host, p.link.master_port, "link")
+                          : net::resolvePeer(p.net.slave_host, p.net.slave_control_port, "slave");
+  m.channel = std::make_unique<net::UdpChannel>(m.io, p.net.master_host, p.net.master_control_port,
+                                                "master control");
+  if (p.realtime.lock_memory) m.memory_locked = lockProcessMemory(p.realtime.enforce);
+  m.dev.open();
+
+  // Network-receive thread: real-time set-up first, reporting failure back here.
+  m.channel->startReceiving([&m](std::span<const uint8_t> d, const net::PeerAddress& from,
+                                 int64_t t) { m.onDatagram(d, from, t); });
+  m.sendPing();
+  m.sendHeartbeat();
+  std::promise<void> net_ready;
+  auto net_ready_f = net_ready.get_future();
+  m.net_thread = std::thread([&m, &net_ready] {
+    try {
+      applyRealtime(detail::rtConfig(m.p, "tele-m-net", m.p.realtime.receive_priority, {}));
+      net_ready.set_value();
+    } catch (...) {
+      net_ready.set_exception(std::current_exception());
+      return;
+    }
+    m.io.run();
+  });
+  try {
+    net_ready_f.get();
+  } catch (...) {
+    m.net_thread.join();
+    m.dev.close();
+    throw;
+  }
+
+  // Haptic thread.
+  m.haptic = std::make_unique<PeriodicThread>(
+      detail::rtConfig(p, "tele-m-haptic", p.realtime.haptic_priority, p.realtime.haptic_cpus),
+      m.period_ns, [&m](const TickInfo& t) { return m.hapticTick(t); });
+  m.drain.add(m.rtlog);
+  m.drain.start();
+  try {
+    m.haptic->start();
+  } catch (...) {
+    m.io.stop();
+    m.net_thread.join();
+    m.drain.stop();
+    m.dev.close();
+    throw;
+  }
+  m.t_start_ns = nowNs();
+  m.started = true;
+}
+
+void MasterEngine::stop() {
+  Impl& m = *impl_;
+  if (!m.started) return;
+  m.haptic->stop();
+  m.io.stop();
+  if (m.net_thread.joinable()) m.net_thread.join();
+  m.channel->close();
+  m.drain.stop();
+  m.dev.writeForce(Vec3::Zero(), nowNs());
+  m.dev.close();
+  m.t_stop_ns = nowNs();
+  m.started = false;
+}
+
+uint16_t MasterEngine::controlPort() const {
+  return impl_->channel ? impl_->channel->localPort() : 0;
+}
+
+MasterStatus MasterEngine::status() {
+  Impl& m = *impl_;
+  MasterStatus s;
+  const HistogramSnapshot snap = m.ft_delay_ns.snapshot();
+  const HistogramSnapshot win = snap.since(m.status_snap);
+  m.status_snap = snap;
+  s.ft_delay_ms_p50 = win.percentile(50) / 1e6;
+  s.ft_delay_ms_p99 = win.percentile(99) / 1e6;
+  s.ft_samples = win.count;
+  Vec3 f;
+  for (int i = 0; i < 3; ++i) f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
+  s.force_N = f.norm();
+  net::ClockEstimate ce;
+  if (m.clock.read(ce) && ce.valid) {
+    s.clock_synced = true;
+    s.rtt_ms = nsToMs(ce.rtt_ns);
+    s.clock_offset_ms = nsToMs(ce.offset_ns);
+  }
+  const int64_t now = nowNs();
+  s.link_state = m.link.state(now);
+  const int64_t sensed = m.newest_sensed_master_ns.load(std::memory_order_relaxed);
+  s.ft_age_ms = sensed ? nsToMs(now - sensed) : 0.0;
+  s.ft_lost = m.ft_lost.load(std::memory_order_relaxed);
+  return s;
+}
+
+nlohmann::json MasterEngine::metrics() const {
+  const Impl& m = *impl_;
+  net::ClockEstimate ce;
+  const bool synced = m.clock.read(ce) && ce.valid;
+  const int64_t end = m.started ? nowNs() : m.t_stop_ns;
+  Vec3 f;
+  for (int i = 0; i < 3; ++i) f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
+  nlohmann::json j = {
+      {"side", "master"},
+      {"profile", m.p.profile.name},
+      {"profile_source", m.p.profile.source},
+      {"duration_s", m.t_start_ns ? nsToS(end - m.t_start_ns) : 0.0},
+      {"ft_delay_ms", histogramJson(m.ft_delay_ns.snapshot(), 1e6)},
+      {"ft_samples_received", m.ft_accepted.load()},
+      {"ft_samples_lost", m.ft_lost.load()},
+      {"ft_samples_out_of_order", m.ft_out_of_order.load()},
+      {"ft_samples_superseded", m.ft_superseded.load()},
+      {"ft_samples_unsynced", m.ft_unsynced.load()},
+      {"ft_ring_overflow", m.ft_ring_overflow.load()},
+      {"commands_sent", m.commands_sent.load()},
+      {"command_send_failures", m.channel ? m.channel->sendFailures() : 0},
+      {"force",
+       {{"last_N", {f[0], f[1], f[2]}},
+        {"clamped", m.fmap.clampCount()},
+        {"rate_limited", m.fmap.rateLimitCount()}}},
+      {"link",
+       {{"state", m.link.state(end)},
+        {"rtt_ms", synced ? nsToMs(ce.rtt_ns) : 0.0},
+        {"rtt_last_ms", synced ? nsToMs(ce.rtt_last_ns) : 0.0},
+        {"clock_offset_ms", synced ? nsToMs(ce.offset_ns) : 0.0},
+        {"clock_samples", synced ? ce.samples : 0},
+        {"clock_synced", synced}}},
+      {"rejected",
+       detail::rejectsJson(m.rejects, m.wrong_direction.load(), m.unexpected_peer.load(),
+                           m.ft_out_of_order.load())},
+      {"phase_align",
+       {{"enabled", m.aligner.enabled()},
+        {"corrections", m.aligner.corrections()},
+        {"total_shift_us", nsToUs(m.aligner.totalShiftNs())},
+        {"wait_p10_us", nsToUs(m.aligner.lastWaitP10Ns())}}},
+      {"rt_log_dropped", m.rtlog.dropped()},
+  };
+  if (m.haptic) {
+    j["haptic_wake_latency_us"] = histogramJson(m.haptic->wakeLatencyNs().snapshot(), 1e3);
+    j["haptic_ticks"] = m.haptic->ticks();
+    j["haptic_missed_deadlines"] = m.haptic->missedDeadlines();
+    j["realtime"] = detail::realtimeJson(*m.haptic, m.memory_locked);
+  }
+  return j;
+}
+
+}  // namespace tele

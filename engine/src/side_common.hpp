@@ -1,0 +1,71 @@
+// Pieces both engines share: link-state tracking, the side clock and the JSON of reject counts.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <nlohmann/json.hpp>
+#include <string>
+
+#include "tele/config/profile.hpp"
+#include "tele/core/clock.hpp"
+#include "tele/net/wire.hpp"
+#include "tele/threads/periodic_thread.hpp"
+#include "tele/threads/realtime.hpp"
+
+namespace tele::detail {
+
+// The clock of one side: this machine's monotonic clock plus a simulated offset (zero on real
+// machines; the slave's can be set to check that clock sync corrects it). Real-time safe.
+struct SideClock {
+  int64_t offset_ns = 0;
+  [[nodiscard]] int64_t now() const noexcept { return nowNs() + offset_ns; }
+};
+
+// Time of the newest valid datagram from the peer, written by the receive thread.
+class LinkWatch {
+ public:
+  explicit LinkWatch(double timeout_ms) : timeout_ns_(msToNs(timeout_ms)) {}
+  void heard(int64_t t_ns) noexcept { last_ns_.store(t_ns, std::memory_order_relaxed); }
+  [[nodiscard]] int64_t lastNs() const noexcept { return last_ns_.load(std::memory_order_relaxed); }
+  // "connecting" before the first datagram, then "up" or "down".
+  [[nodiscard]] const char* state(int64_t now_ns) const noexcept {
+    const int64_t last = lastNs();
+    if (last == 0) return "connecting";
+    return now_ns - last <= timeout_ns_ ? "up" : "down";
+  }
+
+ private:
+  int64_t timeout_ns_;
+  std::atomic<int64_t> last_ns_{0};
+};
+
+// Per-reason counts of rejected datagrams plus the receivers' own reasons.
+inline nlohmann::json rejectsJson(const net::RejectCounters& r, uint64_t wrong_direction,
+                                  uint64_t unexpected_peer, uint64_t out_of_order) {
+  nlohmann::json j = nlohmann::json::object();
+  uint64_t total = 0;
+  for (size_t i = 1; i < net::kDecodeErrorCount; ++i) {
+    const auto e = static_cast<net::DecodeError>(i);
+    j[net::decodeErrorName(e)] = r.get(e);
+    total += r.get(e);
+  }
+  j["wrong_direction"] = wrong_direction;
+  j["unexpected_peer"] = unexpected_peer;
+  j["out_of_order"] = out_of_order;
+  j["total"] = total + wrong_direction + unexpected_peer + out_of_order;
+  return j;
+}
+
+inline RealtimeConfig rtConfig(const Profile& p, const std::string& name, int priority,
+                               const std::vector<int>& cpus) {
+  return RealtimeConfig{name, priority, cpus, p.realtime.enforce};
+}
+
+inline nlohmann::json realtimeJson(const PeriodicThread& t, bool memory_locked) {
+  return {{"fifo", t.outcome().fifo},
+          {"affinity", t.outcome().affinity},
+          {"memory_locked", memory_locked},
+          {"warning", t.outcome().warning}};
+}
+
+}  // namespace tele::detail

@@ -1,0 +1,346 @@
+#include "tele/engine/slave_engine.hpp"
+
+#include <asio/steady_timer.hpp>
+#include <cmath>
+#include <future>
+#include <thread>
+
+#include "side_common.hpp"
+#include "tele/core/error.hpp"
+#include "tele/core/metrics_json.hpp"
+#include "tele/net/udp_channel.hpp"
+#include "tele/threads/mailbox.hpp"
+#include "tele/threads/spsc_ring.hpp"
+
+namespace tele {
+
+namespace {
+
+struct CommandArrival {
+  net::CommandMsg cmd;
+  uint32_t seq = 0;
+};
+
+void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
+  a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
+}
+
+}  // namespace
+
+struct SlaveEngine::Impl {
+  Impl(const Profile& profile, RobotArm& a, ForceTorqueSensor& f)
+      : p(profile),
+        arm(a),
+        fts(f),
+        clock{msToNs(profile.slave.clock_offset_ms)},
+        period_ns(static_cast<int64_t>(std::llround(1e9 / profile.slave.control_rate_hz))),
+        fts_divider(static_cast<uint64_t>(std::llround(profile.slave.control_rate_hz / f.rateHz()))),
+        link(profile.net.link_timeout_ms) {
+    if (f.rateHz() <= 0.0 || f.rateHz() > profile.slave.control_rate_hz) {
+      throw ConfigError("force-torque sensor rate " + std::to_string(f.rateHz()) +
+                        " Hz must be positive and at most slave.control_rate_hz");
+    }
+  }
+
+  // ---- control thread (real-time) ------------------------------------------------------------
+
+  // One control tick: newest command to the arm, arm stepped, FTS sampled and sent. Real-time safe.
+  int64_t controlTick(const TickInfo& t) noexcept {
+    const int64_t now = clock.now();
+
+    // Only the newest command matters; older ones in the ring are superseded.
+    CommandArrival c;
+    bool got = false;
+    while (cmd_ring.tryPop(c)) {
+      if (got) bump(commands_superseded);
+      got = true;
+      newest_cmd = c;
+    }
+    if (got) {
+      switch (arm.commandHandPose(newest_cmd.cmd.X_base_hand, now)) {
+        case CommandResult::kAccepted: bump(commands_applied); break;
+        case CommandResult::kUnchanged: bump(commands_unchanged); break;
+        case CommandResult::kUnreachable: bump(commands_unreachable); break;
+        case CommandResult::kInvalid: bump(commands_invalid); break;
+      }
+      last_applied_seq.store(newest_cmd.seq, std::memory_order_relaxed);
+    }
+    arm.update(now);
+    const ArmState& st = arm.state();
+    hand.write(st.X_base_hand);
+    moving.store(st.moving, std::memory_order_relaxed);
+
+    if (t.index % fts_divider == 0) sampleAndSend(st);
+    return 0;
+  }
+
+  void sampleAndSend(const ArmState& st) noexcept {
+    const FtReading r = fts.sample(clock.now());
+    // Tare: average the first readings (arm at rest, free of contact) and remove that bias.
+    if (tare_count < p.fts.tare_samples) {
+      tare_sum.force_N += r.w_sensor.force_N;
+      tare_sum.torque_Nm += r.w_sensor.torque_Nm;
+      if (++tare_count == p.fts.tare_samples) {
+        bias.force_N = tare_sum.force_N / tare_count;
+        bias.torque_Nm = tare_sum.torque_Nm / tare_count;
+      }
+      return;
+    }
+    net::FtSampleMsg s;
+    s.sample_index = ft_index++;
+    s.sensed_ns = r.sensed_ns;
+    s.w_sensor.force_N = r.w_sensor.force_N - bias.force_N;
+    s.w_sensor.torque_Nm = r.w_sensor.torque_Nm - bias.torque_Nm;
+    s.R_base_sensor = st.X_base_sensor.q;
+    s.contact = r.contact;
+    for (int i = 0; i < 3; ++i) {
+      last_force_N[static_cast<size_t>(i)].store(s.w_sensor.force_N[i], std::memory_order_relaxed);
+    }
+
+    // Sent the moment it is sensed, to whoever the master is.
+    net::PeerAddress to;
+    if (!peer.read(to)) {
+      bump(ft_unsent_no_peer);
+      return;
+    }
+    std::array<uint8_t, net::kMaxDatagram> buf;
+    const size_t n = net::encode(net::Header{net::MsgType::kFtSample, ++ft_seq, clock.now()}, s, buf);
+    if (channel->sendTo({buf.data(), n}, to)) bump(ft_samples_sent);
+  }
+
+  // ---- network-receive thread ----------------------------------------------------------------
+
+  void onDatagram(std::span<const uint8_t> d, const net::PeerAddress& from, int64_t t_mono_ns) {
+    const int64_t t = t_mono_ns + clock.offset_ns;
+    net::Message m;
+    const net::DecodeError e = net::decode(d, m);
+    if (e != net::DecodeError::kOk) {
+      rejects.count(e);
+      return;
+    }
+    if (const auto* c = std::get_if<net::CommandMsg>(&m.payload)) {
+      // Commands are ordered by the master's send time, which survives a master restart.
+      if (have_cmd && m.header.sender_ns <= last_cmd_sender_ns) {
+        bump(commands_out_of_order);
+        return;
+      }
+      have_cmd = true;
+      last_cmd_sender_ns = m.header.sender_ns;
+      learnPeer(from, t);
+      bump(commands_received);
+      if (!cmd_ring.tryPush(CommandArrival{*c, m.header.seq})) bump(cmd_ring_overflow);
+    } else if (const auto* ping = std::get_if<net::ClockPingMsg>(&m.payload)) {
+      learnPeer(from, t);
+      const net::ClockPongMsg pong{ping->ping_id, ping->t1_ns, t, clock.now()};
+      sendFromNet(pong, pong.t3_ns);
+    } else if (const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
+               hb && hb->role == net::Role::kMaster) {
+      learnPeer(from, t);
+    } else {
+      bump(wrong_direction);
+    }
+  }
+
+  void learnPeer(const net::PeerAddress& from, int64_t t) {
+    link.heard(t);
+    if (!(from == master)) {
+      master = from;
+      peer.write(from);
+    }
+  }
+
+  void sendHeartbeat() {
+    Pose h;
+    if (master.valid() && hand.read(h)) {
+      sendFromNet(net::HeartbeatMsg{net::Role::kSlave, last_applied_seq.load(), h}, clock.now());
+    }
+    heartbeat_timer.expires_after(std::chrono::nanoseconds(msToNs(p.net.heartbeat_ms)));
+    heartbeat_timer.async_wait([this](asio::error_code ec) {
+      if (!ec) sendHeartbeat();
+    });
+  }
+
+  void sendFromNet(const net::Payload& payload, int64_t t_ns) {
+    std::array<uint8_t, net::kMaxDatagram> buf;
+    const size_t n = net::encode(net::Header{net::typeOf(payload), ++net_seq, t_ns}, payload, buf);
+    channel->sendTo({buf.data(), n}, master);
+  }
+
+  // ---- state ---------------------------------------------------------------------------------
+
+  Profile p;
+  RobotArm& arm;
+  ForceTorqueSensor& fts;
+  detail::SideClock clock;
+  int64_t period_ns;
+  uint64_t fts_divider;
+  asio::io_context io;
+  std::unique_ptr<net::UdpChannel> channel;
+  asio::steady_timer heartbeat_timer{io};
+  std::thread net_thread;
+  std::unique_ptr<PeriodicThread> control;
+  bool memory_locked = false;
+  bool started = false;
+  int64_t t_start_ns = 0;
+  int64_t t_stop_ns = 0;
+
+  // Hand-offs.
+  SpscRing<CommandArrival> cmd_ring{256};
+  Mailbox<net::PeerAddress> peer;
+  Mailbox<Pose> hand;
+  std::atomic<uint32_t> last_applied_seq{0};
+  std::atomic<bool> moving{false};
+
+  // Control-thread state.
+  CommandArrival newest_cmd;
+  int tare_count = 0;
+  Wrench tare_sum;
+  Wrench bias;
+  uint64_t ft_index = 0;
+  uint32_t ft_seq = 0;
+  std::atomic<uint64_t> commands_applied{0};
+  std::atomic<uint64_t> commands_unchanged{0};
+  std::atomic<uint64_t> commands_unreachable{0};
+  std::atomic<uint64_t> commands_invalid{0};
+  std::atomic<uint64_t> commands_superseded{0};
+  std::atomic<uint64_t> ft_samples_sent{0};
+  std::atomic<uint64_t> ft_unsent_no_peer{0};
+  std::array<std::atomic<double>, 3> last_force_N{};
+
+  // Receive-thread state.
+  net::RejectCounters rejects;
+  detail::LinkWatch link;
+  net::PeerAddress master;
+  uint32_t net_seq = 0;
+  bool have_cmd = false;
+  int64_t last_cmd_sender_ns = 0;
+  std::atomic<uint64_t> commands_received{0};
+  std::atomic<uint64_t> commands_out_of_order{0};
+  std::atomic<uint64_t> cmd_ring_overflow{0};
+  std::atomic<uint64_t> wrong_direction{0};
+};
+
+SlaveEngine::SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts)
+    : impl_(std::make_unique<Impl>(profile, arm, fts)) {}
+
+SlaveEngine::~SlaveEngine() { stop(); }
+
+void SlaveEngine::start() {
+  Impl& s = *impl_;
+  if (s.started) return;
+  const Profile& p = s.p;
+  s.channel = std::make_unique<net::UdpChannel>(s.io, p.net.slave_host, p.net.slave_control_port,
+                                                "slave control");
+  if (p.realtime.lock_memory) s.memory_locked = lockProcessMemory(p.realtime.enforce);
+  s.arm.open();
+  s.fts.open();
+  s.hand.write(s.arm.state().X_base_hand);
+
+  s.channel->startReceiving([&s](std::span<const uint8_t> d, const net::PeerAddress& from,
+                                 int64_t t) { s.onDatagram(d, from, t); });
+  s.sendHeartbeat();
+  std::promise<void> net_ready;
+  auto net_ready_f = net_ready.get_future();
+  s.net_thread = std::thread([&s, &net_ready] {
+    try {
+      applyRealtime(detail::rtConfig(s.p, "tele-s-net", s.p.realtime.receive_priority, {}));
+      net_ready.set_value();
+    } catch (...) {
+      net_ready.set_exception(std::current_exception());
+      return;
+    }
+    s.io.run();
+  });
+  auto fail = [&s] {
+    s.io.stop();
+    if (s.net_thread.joinable()) s.net_thread.join();
+    s.fts.close();
+    s.arm.close();
+  };
+  try {
+    net_ready_f.get();
+    s.control = std::make_unique<PeriodicThread>(
+        detail::rtConfig(p, "tele-s-control", p.realtime.control_priority, p.realtime.control_cpus),
+        s.period_ns, [&s](const TickInfo& t) { return s.controlTick(t); });
+    s.control->start();
+  } catch (...) {
+    fail();
+    throw;
+  }
+  s.t_start_ns = nowNs();
+  s.started = true;
+}
+
+void SlaveEngine::stop() {
+  Impl& s = *impl_;
+  if (!s.started) return;
+  s.control->stop();
+  s.arm.hold(s.clock.now());
+  s.io.stop();
+  if (s.net_thread.joinable()) s.net_thread.join();
+  s.channel->close();
+  s.fts.close();
+  s.arm.close();
+  s.t_stop_ns = nowNs();
+  s.started = false;
+}
+
+uint16_t SlaveEngine::controlPort() const {
+  return impl_->channel ? impl_->channel->localPort() : 0;
+}
+
+SlaveStatus SlaveEngine::status() const {
+  const Impl& s = *impl_;
+  SlaveStatus st;
+  st.link_state = s.link.state(s.clock.now());
+  st.commands_received = s.commands_received.load();
+  st.ft_samples_sent = s.ft_samples_sent.load();
+  Vec3 f;
+  for (int i = 0; i < 3; ++i) f[i] = s.last_force_N[static_cast<size_t>(i)].load();
+  st.force_N = f.norm();
+  st.moving = s.moving.load();
+  st.rejected = s.rejects.total() + s.wrong_direction.load() + s.commands_out_of_order.load();
+  return st;
+}
+
+namespace {
+std::string masterAddress(const SlaveEngine::Impl& s) {
+  net::PeerAddress a;
+  return s.peer.read(a) ? a.toString() : "(none)";
+}
+}  // namespace
+
+nlohmann::json SlaveEngine::metrics() const {
+  const Impl& s = *impl_;
+  const int64_t end = s.started ? nowNs() : s.t_stop_ns;
+  nlohmann::json j = {
+      {"side", "slave"},
+      {"profile", s.p.profile.name},
+      {"profile_source", s.p.profile.source},
+      {"duration_s", s.t_start_ns ? nsToS(end - s.t_start_ns) : 0.0},
+      {"commands_received", s.commands_received.load()},
+      {"commands_applied", s.commands_applied.load()},
+      {"commands_unchanged", s.commands_unchanged.load()},
+      {"commands_superseded", s.commands_superseded.load()},
+      {"commands_refused",
+       {{"unreachable", s.commands_unreachable.load()}, {"invalid", s.commands_invalid.load()}}},
+      {"command_ring_overflow", s.cmd_ring_overflow.load()},
+      {"ft_samples_sent", s.ft_samples_sent.load()},
+      {"ft_unsent_no_peer", s.ft_unsent_no_peer.load()},
+      {"ft_send_failures", s.channel ? s.channel->sendFailures() : 0},
+      {"tare", {{"samples", s.tare_count},
+                {"bias_N", {s.bias.force_N[0], s.bias.force_N[1], s.bias.force_N[2]}}}},
+      {"arm", {{"motions", s.arm.state().motion_id}, {"moving", s.moving.load()}}},
+      {"link", {{"state", s.link.state(s.clock.now())}, {"master", masterAddress(s)}}},
+      {"rejected", detail::rejectsJson(s.rejects, s.wrong_direction.load(), 0, s.commands_out_of_order.load())},
+  };
+  if (s.control) {
+    j["control_wake_latency_us"] = histogramJson(s.control->wakeLatencyNs().snapshot(), 1e3);
+    j["control_ticks"] = s.control->ticks();
+    j["control_missed_deadlines"] = s.control->missedDeadlines();
+    j["realtime"] = detail::realtimeJson(*s.control, s.memory_locked);
+  }
+  return j;
+}
+
+}  // namespace tele

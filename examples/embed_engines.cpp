@@ -1,0 +1,84 @@
+// How an integrator embeds tele: both engines inside one controller process, with the
+// integrator's own haptic driver (here a stand-in that traces a circle, as a real driver would
+// report the stylus it reads from hardware) and the simulated arm and force-torque sensor.
+//
+// No globals, no executables: construct the engines with drivers and a profile, start, read
+// status while running, stop, read metrics.
+#include <atomic>
+#include <cmath>
+#include <iostream>
+#include <thread>
+
+#include "tele/config/profile.hpp"
+#include "tele/engine/master_engine.hpp"
+#include "tele/engine/sim_setup.hpp"
+#include "tele/engine/slave_engine.hpp"
+
+namespace {
+
+// The integrator's driver: implements the same interface a hardware driver would.
+class CircleStylus final : public tele::HapticDevice {
+ public:
+  // Real-time safe: pure arithmetic.
+  tele::HapticSample read(int64_t now_ns) noexcept override {
+    if (t0_ns_ < 0) t0_ns_ = now_ns;
+    const double t = static_cast<double>(now_ns - t0_ns_) * 1e-9;
+    tele::HapticSample s;
+    // A 3 cm circle in the horizontal plane, once every 4 s, then 2 cm down.
+    s.X_device_stylus.p = tele::Vec3(0.03 * std::sin(t * 1.57), 0.03 * (1 - std::cos(t * 1.57)),
+                                     -0.02 * std::min(t / 2.0, 1.0));
+    return s;
+  }
+  void writeForce(const tele::Vec3& f_device_N, int64_t) noexcept override {
+    last_force_N_.store(f_device_N.norm(), std::memory_order_relaxed);
+  }
+  [[nodiscard]] double maxForceN() const noexcept override { return 3.3; }
+  [[nodiscard]] double lastForceN() const noexcept { return last_force_N_.load(); }
+
+ private:
+  int64_t t0_ns_ = -1;
+  std::atomic<double> last_force_N_{0.0};
+};
+
+}  // namespace
+
+int main() {
+  try {
+    // One profile for both engines: a direct loopback link (no emulator process), any free
+    // port for the slave, the master told where it landed.
+    tele::Profile profile = tele::loadProfile(
+        "default", {"link.enabled=false", "net.slave_control_port=0", "realtime.lock_memory=false"});
+
+    tele::SimSlaveDevices slave_devices(profile);
+    tele::SlaveEngine slave(profile, slave_devices.arm, slave_devices.fts);
+    slave.start();
+
+    profile.net.slave_control_port = slave.controlPort();
+    CircleStylus stylus;
+    tele::MasterEngine master(profile, stylus);
+    master.start();
+
+    for (int i = 0; i < 6; ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+      const tele::MasterStatus s = master.status();
+      std::cout << "link " << s.link_state << ", FT delay p50 " << s.ft_delay_ms_p50 << " ms, "
+                << s.ft_samples << " samples, force " << stylus.lastForceN() << " N\n";
+    }
+    master.stop();
+    slave.stop();
+
+    const auto m = master.metrics();
+    const auto sm = slave.metrics();
+    std::cout << "master: " << m["ft_samples_received"] << " FT samples, delay p50 "
+              << m["ft_delay_ms"]["p50"] << " ms; slave: " << sm["commands_received"]
+              << " commands, " << sm["arm"]["motions"] << " motions\n";
+    // The example doubles as a test: it must have moved the arm and carried force back.
+    const bool ok = m["ft_samples_received"].get<uint64_t>() > 1000 &&
+                    sm["commands_applied"].get<uint64_t>() > 100 &&
+                    sm["arm"]["motions"].get<uint64_t>() >= 1;
+    return ok ? 0 : 1;
+  } catch (const std::exception& e) {
+    std::cerr << "embed_engines: " << e.what() << "\n";
+    return 1;
+  }
+}

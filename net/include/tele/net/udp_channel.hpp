@@ -1,0 +1,79 @@
+// A UDP socket on standalone Asio for one channel (FT/command, or bulk video later).
+//
+// Receiving is asynchronous on the owner's io_context (the side's network-receive thread); each
+// datagram is handed over with the time it was taken off the socket. Sending never blocks and
+// may happen from any thread, the haptic and control loops included: it is one non-blocking
+// sendto(2) on the socket's descriptor, which the kernel makes atomic per datagram.
+//
+//   asio::io_context io;
+//   tele::net::UdpChannel ch(io, "127.0.0.1", 47010, "slave control");
+//   ch.startReceiving([&](std::span<const uint8_t> d, const PeerAddress& from, int64_t t_ns) {...});
+//   io.run();   // on the receive thread
+#pragma once
+
+#include <netinet/in.h>
+#include <sys/socket.h>
+
+#include <array>
+#include <asio/io_context.hpp>
+#include <asio/ip/udp.hpp>
+#include <atomic>
+#include <cstdint>
+#include <functional>
+#include <span>
+#include <string>
+
+namespace tele::net {
+
+// An IPv4/IPv6 socket address that can live in a Mailbox (trivially copyable).
+struct PeerAddress {
+  sockaddr_storage addr{};
+  socklen_t len = 0;
+
+  [[nodiscard]] bool valid() const noexcept { return len > 0; }
+  [[nodiscard]] bool operator==(const PeerAddress& o) const noexcept;
+  [[nodiscard]] std::string toString() const;
+  static PeerAddress fromEndpoint(const asio::ip::udp::endpoint& ep) noexcept;
+  [[nodiscard]] asio::ip::udp::endpoint toEndpoint() const noexcept;
+};
+
+// Resolves host:port (numeric or name) to an address. Throws tele::NetworkError naming `what`.
+PeerAddress resolvePeer(const std::string& host, uint16_t port, const std::string& what);
+
+class UdpChannel {
+ public:
+  using Handler =
+      std::function<void(std::span<const uint8_t> datagram, const PeerAddress& from, int64_t t_ns)>;
+
+  // Binds to host:port (port 0: any free port). Throws tele::NetworkError naming `what` and the
+  // address when the socket cannot be opened or bound.
+  UdpChannel(asio::io_context& io, const std::string& host, uint16_t port, std::string what);
+
+  // Starts the receive loop; `handler` runs on the io_context's thread.
+  void startReceiving(Handler handler);
+  // Cancels the receive loop and closes the socket. Not real-time.
+  void close();
+
+  // Sends one datagram without blocking. False when the kernel refused it (buffer full, no
+  // route); counted in sendFailures(). Real-time safe; safe from any thread.
+  bool sendTo(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept;
+
+  [[nodiscard]] uint16_t localPort() const;
+  [[nodiscard]] uint64_t sendFailures() const noexcept {
+    return send_failures_.load(std::memory_order_relaxed);
+  }
+  [[nodiscard]] const std::string& what() const noexcept { return what_; }
+
+ private:
+  void receiveNext();
+
+  std::string what_;
+  asio::ip::udp::socket socket_;
+  int fd_ = -1;
+  asio::ip::udp::endpoint from_;
+  std::array<uint8_t, 65536> buf_{};
+  Handler handler_;
+  std::atomic<uint64_t> send_failures_{0};
+};
+
+}  // namespace tele::net

@@ -1,0 +1,99 @@
+#include "tele/net/udp_channel.hpp"
+
+#include <asio/ip/address.hpp>
+#include <cstring>
+
+#include "tele/core/clock.hpp"
+#include "tele/core/error.hpp"
+
+namespace tele::net {
+
+bool PeerAddress::operator==(const PeerAddress& o) const noexcept {
+  return len == o.len && std::memcmp(&addr, &o.addr, len) == 0;
+}
+
+PeerAddress PeerAddress::fromEndpoint(const asio::ip::udp::endpoint& ep) noexcept {
+  PeerAddress a;
+  a.len = static_cast<socklen_t>(ep.size());
+  std::memcpy(&a.addr, ep.data(), a.len);
+  return a;
+}
+
+asio::ip::udp::endpoint PeerAddress::toEndpoint() const noexcept {
+  asio::ip::udp::endpoint ep;
+  std::memcpy(ep.data(), &addr, len);
+  return ep;
+}
+
+std::string PeerAddress::toString() const {
+  if (!valid()) return "(none)";
+  const auto ep = toEndpoint();
+  return ep.address().to_string() + ":" + std::to_string(ep.port());
+}
+
+PeerAddress resolvePeer(const std::string& host, uint16_t port, const std::string& what) {
+  asio::error_code ec;
+  const auto addr = asio::ip::make_address(host, ec);
+  if (!ec) return PeerAddress::fromEndpoint({addr, port});
+  asio::io_context io;
+  asio::ip::udp::resolver resolver(io);
+  const auto results = resolver.resolve(asio::ip::udp::v4(), host, std::to_string(port), ec);
+  if (ec || results.empty()) {
+    throw NetworkError(what + ": cannot resolve host '" + host + "': " + ec.message());
+  }
+  return PeerAddress::fromEndpoint(*results.begin());
+}
+
+UdpChannel::UdpChannel(asio::io_context& io, const std::string& host, uint16_t port,
+                       std::string what)
+    : what_(std::move(what)), socket_(io) {
+  const PeerAddress local = resolvePeer(host, port, what_);
+  const auto ep = local.toEndpoint();
+  asio::error_code ec;
+  socket_.open(ep.protocol(), ec);
+  if (!ec) socket_.bind(ep, ec);
+  if (ec) {
+    throw NetworkError(what_ + ": cannot bind UDP " + local.toString() + ": " + ec.message());
+  }
+  // Room for bursts of video fragments; a refused size is not fatal.
+  socket_.set_option(asio::socket_base::receive_buffer_size(4 << 20), ec);
+  socket_.set_option(asio::socket_base::send_buffer_size(4 << 20), ec);
+  fd_ = socket_.native_handle();
+}
+
+void UdpChannel::startReceiving(Handler handler) {
+  handler_ = std::move(handler);
+  receiveNext();
+}
+
+void UdpChannel::receiveNext() {
+  socket_.async_receive_from(asio::buffer(buf_), from_, [this](asio::error_code ec, size_t n) {
+    if (ec == asio::error::operation_aborted || !socket_.is_open()) return;
+    const int64_t t = nowNs();
+    if (!ec && handler_) {
+      handler_(std::span<const uint8_t>(buf_.data(), n), PeerAddress::fromEndpoint(from_), t);
+    }
+    receiveNext();
+  });
+}
+
+void UdpChannel::close() {
+  asio::error_code ec;
+  socket_.cancel(ec);
+  socket_.close(ec);
+}
+
+bool UdpChannel::sendTo(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept {
+  const ssize_t n = ::sendto(fd_, datagram.data(), datagram.size(), MSG_DONTWAIT,
+                             reinterpret_cast<const sockaddr*>(&to.addr), to.len);
+  if (n == static_cast<ssize_t>(datagram.size())) return true;
+  send_failures_.fetch_add(1, std::memory_order_relaxed);
+  return false;
+}
+
+uint16_t UdpChannel::localPort() const {
+  asio::error_code ec;
+  return socket_.local_endpoint(ec).port();
+}
+
+}  // namespace tele::net

@@ -1,0 +1,249 @@
+#include "tele/net/wire.hpp"
+
+#include <bit>
+#include <cmath>
+#include <cstring>
+
+namespace tele::net {
+
+namespace {
+
+constexpr size_t kCommandSize = 3 * 8 + 4 * 8 + 4 + 4;
+constexpr size_t kFtSampleSize = 8 + 8 + 6 * 8 + 4 * 8 + 8;
+constexpr size_t kHeartbeatSize = 8 + 3 * 8 + 4 * 8;
+constexpr size_t kClockPingSize = 16;
+constexpr size_t kClockPongSize = 32;
+constexpr double kUnitQuatTolerance = 1e-3;
+
+// Little-endian writer over a span whose size the caller has checked.
+class Writer {
+ public:
+  explicit Writer(uint8_t* p) : p_(p) {}
+  void u8(uint8_t v) { *p_++ = v; }
+  void u16(uint16_t v) { for (int i = 0; i < 2; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i)); }
+  void u32(uint32_t v) { for (int i = 0; i < 4; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i)); }
+  void u64(uint64_t v) { for (int i = 0; i < 8; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i)); }
+  void i64(int64_t v) { u64(static_cast<uint64_t>(v)); }
+  void f64(double v) { u64(std::bit_cast<uint64_t>(v)); }
+  void vec3(const Vec3& v) { for (int i = 0; i < 3; ++i) f64(v[i]); }
+  void quat(const Quat& q) { f64(q.w()); f64(q.x()); f64(q.y()); f64(q.z()); }
+  void zeros(size_t n) { std::memset(p_, 0, n); p_ += n; }
+
+ private:
+  uint8_t* p_;
+};
+
+// Little-endian reader; the decoder checks the total size before reading a payload.
+class Reader {
+ public:
+  explicit Reader(const uint8_t* p) : p_(p) {}
+  uint8_t u8() { return *p_++; }
+  uint16_t u16() { uint16_t v = 0; for (int i = 0; i < 2; ++i) v |= static_cast<uint16_t>(*p_++ << (8 * i)); return v; }
+  uint32_t u32() { uint32_t v = 0; for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(*p_++) << (8 * i); return v; }
+  uint64_t u64() { uint64_t v = 0; for (int i = 0; i < 8; ++i) v |= static_cast<uint64_t>(*p_++) << (8 * i); return v; }
+  int64_t i64() { return static_cast<int64_t>(u64()); }
+  double f64() { return std::bit_cast<double>(u64()); }
+  Vec3 vec3() { Vec3 v; for (int i = 0; i < 3; ++i) v[i] = f64(); return v; }
+  Quat quat() { const double w = f64(), x = f64(), y = f64(), z = f64(); return Quat(w, x, y, z); }
+  void skip(size_t n) { p_ += n; }
+
+ private:
+  const uint8_t* p_;
+};
+
+bool unitQuat(const Quat& q) { return std::abs(q.norm() - 1.0) <= kUnitQuatTolerance; }
+
+DecodeError checkPose(const Pose& X) {
+  if (!X.p.allFinite() || !X.q.coeffs().allFinite()) return DecodeError::kNonFinite;
+  if (!unitQuat(X.q)) return DecodeError::kBadQuaternion;
+  if (X.p.norm() > kMaxCommandRange_m) return DecodeError::kOutOfRange;
+  return DecodeError::kOk;
+}
+
+}  // namespace
+
+MsgType typeOf(const Payload& p) noexcept {
+  switch (p.index()) {
+    case 0: return MsgType::kCommand;
+    case 1: return MsgType::kFtSample;
+    case 2: return MsgType::kHeartbeat;
+    case 3: return MsgType::kClockPing;
+    default: return MsgType::kClockPong;
+  }
+}
+
+const char* decodeErrorName(DecodeError e) noexcept {
+  switch (e) {
+    case DecodeError::kOk: return "ok";
+    case DecodeError::kTruncated: return "truncated";
+    case DecodeError::kOversized: return "oversized";
+    case DecodeError::kBadMagic: return "bad_magic";
+    case DecodeError::kBadVersion: return "bad_version";
+    case DecodeError::kUnknownType: return "unknown_type";
+    case DecodeError::kUnsupportedType: return "unsupported_type";
+    case DecodeError::kBadFlags: return "bad_flags";
+    case DecodeError::kLengthMismatch: return "length_mismatch";
+    case DecodeError::kBadPayloadSize: return "bad_payload_size";
+    case DecodeError::kNonFinite: return "non_finite";
+    case DecodeError::kBadQuaternion: return "bad_quaternion";
+    case DecodeError::kOutOfRange: return "out_of_range";
+    case DecodeError::kCount: break;
+  }
+  return "unknown";
+}
+
+size_t payloadSize(MsgType t) noexcept {
+  switch (t) {
+    case MsgType::kCommand: return kCommandSize;
+    case MsgType::kFtSample: return kFtSampleSize;
+    case MsgType::kHeartbeat: return kHeartbeatSize;
+    case MsgType::kClockPing: return kClockPingSize;
+    case MsgType::kClockPong: return kClockPongSize;
+    default: return 0;
+  }
+}
+
+size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcept {
+  const MsgType type = typeOf(p);
+  const size_t size = kHeaderSize + payloadSize(type);
+  if (out.size() < size) return 0;
+  Writer w(out.data());
+  w.u32(kMagic);
+  w.u8(kProtocolVersion);
+  w.u8(static_cast<uint8_t>(type));
+  w.u16(0);
+  w.u32(h.seq);
+  w.u16(static_cast<uint16_t>(payloadSize(type)));
+  w.u16(0);
+  w.i64(h.sender_ns);
+  if (const auto* c = std::get_if<CommandMsg>(&p)) {
+    w.vec3(c->X_base_hand.p);
+    w.quat(c->X_base_hand.q);
+    w.u32(c->buttons);
+    w.u32(0);
+  } else if (const auto* f = std::get_if<FtSampleMsg>(&p)) {
+    w.u64(f->sample_index);
+    w.i64(f->sensed_ns);
+    w.vec3(f->w_sensor.force_N);
+    w.vec3(f->w_sensor.torque_Nm);
+    w.quat(f->R_base_sensor);
+    w.u8(f->contact ? 1 : 0);
+    w.zeros(7);
+  } else if (const auto* hb = std::get_if<HeartbeatMsg>(&p)) {
+    w.u8(static_cast<uint8_t>(hb->role));
+    w.zeros(3);
+    w.u32(hb->last_seq_received);
+    w.vec3(hb->X_base_hand.p);
+    w.quat(hb->X_base_hand.q);
+  } else if (const auto* ping = std::get_if<ClockPingMsg>(&p)) {
+    w.u32(ping->ping_id);
+    w.u32(0);
+    w.i64(ping->t1_ns);
+  } else if (const auto* pong = std::get_if<ClockPongMsg>(&p)) {
+    w.u32(pong->ping_id);
+    w.u32(0);
+    w.i64(pong->t1_ns);
+    w.i64(pong->t2_ns);
+    w.i64(pong->t3_ns);
+  }
+  return size;
+}
+
+DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
+  // Header: size, identity, version, type, flags, length.
+  if (in.size() > kMaxDatagram) return DecodeError::kOversized;
+  if (in.size() < kHeaderSize) return DecodeError::kTruncated;
+  Reader r(in.data());
+  if (r.u32() != kMagic) return DecodeError::kBadMagic;
+  if (r.u8() != kProtocolVersion) return DecodeError::kBadVersion;
+  const uint8_t type_byte = r.u8();
+  const auto type = static_cast<MsgType>(type_byte);
+  const bool defined = (type_byte >= 1 && type_byte <= 5) || (type_byte >= 16 && type_byte <= 19);
+  if (!defined) return DecodeError::kUnknownType;
+  if (payloadSize(type) == 0) return DecodeError::kUnsupportedType;
+  const uint16_t flags = r.u16();
+  out.header.type = type;
+  out.header.seq = r.u32();
+  const uint16_t payload_len = r.u16();
+  const uint16_t reserved = r.u16();
+  out.header.sender_ns = r.i64();
+  if (flags != 0 || reserved != 0) return DecodeError::kBadFlags;
+  if (payload_len != in.size() - kHeaderSize) return DecodeError::kLengthMismatch;
+  if (payload_len != payloadSize(type)) return DecodeError::kBadPayloadSize;
+
+  // Payload, with value checks per type.
+  switch (type) {
+    case MsgType::kCommand: {
+      CommandMsg c;
+      c.X_base_hand.p = r.vec3();
+      c.X_base_hand.q = r.quat();
+      c.buttons = r.u32();
+      if (r.u32() != 0) return DecodeError::kBadFlags;
+      if (const DecodeError e = checkPose(c.X_base_hand); e != DecodeError::kOk) return e;
+      out.payload = c;
+      return DecodeError::kOk;
+    }
+    case MsgType::kFtSample: {
+      FtSampleMsg f;
+      f.sample_index = r.u64();
+      f.sensed_ns = r.i64();
+      f.w_sensor.force_N = r.vec3();
+      f.w_sensor.torque_Nm = r.vec3();
+      f.R_base_sensor = r.quat();
+      const uint8_t contact = r.u8();
+      if (!f.w_sensor.force_N.allFinite() || !f.w_sensor.torque_Nm.allFinite() ||
+          !f.R_base_sensor.coeffs().allFinite()) {
+        return DecodeError::kNonFinite;
+      }
+      if (!unitQuat(f.R_base_sensor)) return DecodeError::kBadQuaternion;
+      if (contact > 1) return DecodeError::kOutOfRange;
+      f.contact = contact == 1;
+      out.payload = f;
+      return DecodeError::kOk;
+    }
+    case MsgType::kHeartbeat: {
+      HeartbeatMsg hb;
+      const uint8_t role = r.u8();
+      if (role != static_cast<uint8_t>(Role::kMaster) && role != static_cast<uint8_t>(Role::kSlave)) {
+        return DecodeError::kOutOfRange;
+      }
+      hb.role = static_cast<Role>(role);
+      r.skip(3);
+      hb.last_seq_received = r.u32();
+      hb.X_base_hand.p = r.vec3();
+      hb.X_base_hand.q = r.quat();
+      if (const DecodeError e = checkPose(hb.X_base_hand); e != DecodeError::kOk) return e;
+      out.payload = hb;
+      return DecodeError::kOk;
+    }
+    case MsgType::kClockPing: {
+      ClockPingMsg p;
+      p.ping_id = r.u32();
+      r.skip(4);
+      p.t1_ns = r.i64();
+      out.payload = p;
+      return DecodeError::kOk;
+    }
+    case MsgType::kClockPong: {
+      ClockPongMsg p;
+      p.ping_id = r.u32();
+      r.skip(4);
+      p.t1_ns = r.i64();
+      p.t2_ns = r.i64();
+      p.t3_ns = r.i64();
+      if (p.t3_ns < p.t2_ns) return DecodeError::kOutOfRange;
+      out.payload = p;
+      return DecodeError::kOk;
+    }
+    default:
+      return DecodeError::kUnsupportedType;
+  }
+}
+
+uint64_t RejectCounters::total() const noexcept {
+  uint64_t t = 0;
+  for (size_t i = 1; i < counts_.size(); ++i) t += counts_[i].load(std::memory_order_relaxed);
+  return t;
+}
+
+}  // namespace tele::net

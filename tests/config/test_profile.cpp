@@ -1,0 +1,133 @@
+#include <doctest/doctest.h>
+
+#include <cstdio>
+#include <fstream>
+#include <string>
+
+#include "tele/config/profile.hpp"
+#include "tele/core/error.hpp"
+
+using namespace tele;
+
+namespace {
+
+// The error message of loading `text` with `sets`, or "" when it loads.
+std::string errorOf(const std::string& text, const std::vector<std::string>& sets = {}) {
+  try {
+    parseProfile(text, "test.toml", sets);
+  } catch (const ConfigError& e) {
+    return e.what();
+  }
+  return "";
+}
+
+bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+
+}  // namespace
+
+TEST_CASE("the built-in profiles are there and load") {
+  const auto names = builtinProfileNames();
+  for (const char* n : {"default", "lan", "paper-jgn-2001"}) {
+    CHECK(std::find(names.begin(), names.end(), n) != names.end());
+    const Profile p = loadProfile(n);
+    CHECK(p.profile.name == n);
+    CHECK(p.profile.source == std::string("embedded:") + n);
+  }
+}
+
+TEST_CASE("the default profile states exactly the engine defaults") {
+  // Every key in default.toml equals the built-in default, so a profile that omits a key gets
+  // what default.toml documents.
+  CHECK(dumpProfile(loadProfile("default")) == dumpProfile(Profile{}));
+  const Profile p = loadProfile("default");
+  CHECK(p.link.to_slave.delay_ms == 5.0);
+  CHECK(p.link.to_master.delay_ms == 5.0);
+  CHECK(p.link.to_slave.jitter_ms == 0.5);
+  CHECK(p.master.max_force_N == 3.3);
+  CHECK(p.fts.rate_hz == 1000.0);
+}
+
+TEST_CASE("link keys set both directions; per-direction tables override one") {
+  const Profile p = parseProfile(R"(
+[link]
+delay_ms = 10
+loss = 0.1
+[link.to_master]
+delay_ms = 30
+)", "t.toml");
+  CHECK(p.link.to_slave.delay_ms == 10.0);
+  CHECK(p.link.to_master.delay_ms == 30.0);
+  CHECK(p.link.to_master.loss == 0.1);
+}
+
+TEST_CASE("--set overrides apply in order and are typed by the schema") {
+  const Profile p = loadProfile("default", {"link.delay_ms=20", "link.jitter_ms=0", "link.loss=0.25",
+                                            "link.bandwidth_mbps=12.5", "log.level=debug",
+                                            "master.phase_align=false", "realtime.haptic_cpus=\"0-1\"",
+                                            "fts.bias_N=[0.1, 0.2, 0.3]", "link.delay_ms=21"});
+  CHECK(p.link.to_slave.delay_ms == 21.0);
+  CHECK(p.link.to_master.delay_ms == 21.0);
+  CHECK(p.link.to_slave.jitter_ms == 0.0);
+  CHECK(p.link.to_master.loss == 0.25);
+  CHECK(p.link.to_slave.bandwidth_mbps == 12.5);
+  CHECK(p.log.level == "debug");
+  CHECK_FALSE(p.master.phase_align);
+  CHECK(p.realtime.haptic_cpus == std::vector<int>{0, 1});
+  CHECK(p.fts.bias_N[2] == 0.3);
+}
+
+TEST_CASE("each kind of configuration error names the key and the file") {
+  SUBCASE("unknown key") {
+    const auto e = errorOf("[link]\ndelay = 5\n");
+    CHECK(contains(e, "test.toml"));
+    CHECK(contains(e, "unknown key 'link.delay'"));
+    CHECK(contains(errorOf("[nosuch]\nx = 1\n"), "unknown key 'nosuch.x'"));
+  }
+  SUBCASE("wrong type") {
+    CHECK(contains(errorOf("[link]\ndelay_ms = \"five\"\n"), "key 'link.delay_ms' must be a number"));
+    CHECK(contains(errorOf("[link]\nenabled = 1\n"), "key 'link.enabled' must be true or false"));
+    CHECK(contains(errorOf("[net]\nslave_control_port = 1.5\n"), "must be an integer"));
+    CHECK(contains(errorOf("[fts]\nbias_N = [1, 2]\n"), "array of three numbers"));
+  }
+  SUBCASE("out of range") {
+    const auto e = errorOf("[link]\nloss = 1.5\n");
+    CHECK(contains(e, "test.toml: key 'link.loss' = 1.5 is out of range [0.0, 1.0]"));
+    CHECK(contains(errorOf("[link]\ndelay_ms = -1\n"), "'link.delay_ms'"));
+    CHECK(contains(errorOf("[net]\nslave_control_port = 70000\n"), "out of range"));
+    CHECK(contains(errorOf("[master]\nmax_force_N = nan\n"), "out of range"));
+  }
+  SUBCASE("not one of the choices") {
+    CHECK(contains(errorOf("[log]\nlevel = \"loud\"\n"), "is not one of"));
+  }
+  SUBCASE("bad CPU list") {
+    CHECK(contains(errorOf("[realtime]\nhaptic_cpus = \"zero\"\n"), "realtime.haptic_cpus"));
+  }
+  SUBCASE("TOML syntax error gives file, line and column") {
+    CHECK(contains(errorOf("[link]\ndelay_ms = = 5\n"), "test.toml:2:"));
+  }
+  SUBCASE("cross-key check") {
+    CHECK(contains(errorOf("[fts]\nrate_hz = 300\n"), "'fts.rate_hz'"));
+  }
+  SUBCASE("--set errors name the override") {
+    const auto e = errorOf("", {"link.loss=2"});
+    CHECK(contains(e, "--set link.loss=2"));
+    CHECK(contains(e, "out of range"));
+    CHECK(contains(errorOf("", {"link.nothing=2"}), "unknown key 'link.nothing'"));
+    CHECK(contains(errorOf("", {"novalue"}), "expected section.key=value"));
+    CHECK(contains(errorOf("", {"link.delay_ms=abc"}), "must be a number"));
+  }
+}
+
+TEST_CASE("profiles load from a path, and a missing one is a clear error") {
+  const std::string path = "test_profile_tmp.toml";
+  {
+    std::ofstream(path) << "[profile]\nname = \"mine\"\n[link]\ndelay_ms = 42\n";
+  }
+  const Profile p = loadProfile("./" + path);
+  CHECK(p.profile.name == "mine");
+  CHECK(p.link.to_master.delay_ms == 42.0);
+  std::remove(path.c_str());
+  CHECK_THROWS_WITH_AS(loadProfile("./nope.toml"), doctest::Contains("nope.toml"), ConfigError);
+  CHECK_THROWS_WITH_AS(loadProfile("nosuchname"), doctest::Contains("unknown profile 'nosuchname'"),
+                       ConfigError);
+}

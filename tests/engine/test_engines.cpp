@@ -1,0 +1,157 @@
+#include <doctest/doctest.h>
+
+#include <bit>
+#include <random>
+#include <thread>
+
+#include "rt_guard.hpp"
+#include "tele/core/clock.hpp"
+#include "tele/engine/master_engine.hpp"
+#include "tele/engine/sim_setup.hpp"
+#include "tele/engine/slave_engine.hpp"
+#include "tele/net/udp_channel.hpp"
+#include "tele/net/wire.hpp"
+
+using namespace tele;
+
+namespace {
+
+Profile directProfile(std::vector<std::string> extra = {}) {
+  std::vector<std::string> sets = {"link.enabled=false", "net.slave_control_port=0",
+                                   "realtime.lock_memory=false"};
+  sets.insert(sets.end(), extra.begin(), extra.end());
+  return loadProfile("default", sets);
+}
+
+// Waits (bounded) until `pred` holds.
+template <typename P>
+bool waitFor(P pred, double timeout_s) {
+  const int64_t end = nowNs() + sToNs(timeout_s);
+  while (nowNs() < end) {
+    if (pred()) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  return pred();
+}
+
+// Master and slave in this process, joined directly over loopback.
+struct Session {
+  explicit Session(const Profile& p) : profile(p), slave_dev(p), slave(p, slave_dev.arm, slave_dev.fts) {
+    slave.start();
+    profile.net.slave_control_port = slave.controlPort();
+    master_dev = std::make_unique<SimMasterDevices>(profile);
+    master = std::make_unique<MasterEngine>(profile, master_dev->op);
+    master->start();
+  }
+  void stop() {
+    master->stop();
+    slave.stop();
+  }
+  Profile profile;
+  SimSlaveDevices slave_dev;
+  SlaveEngine slave;
+  std::unique_ptr<SimMasterDevices> master_dev;
+  std::unique_ptr<MasterEngine> master;
+};
+
+}  // namespace
+
+TEST_CASE("the force path runs end to end between the engines") {
+  Session s(directProfile());
+  // Waits for the FT stream, not for time: 1500 rendered samples.
+  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, 20.0));
+  s.stop();
+  const auto m = s.master->metrics();
+  const auto sm = s.slave.metrics();
+  CHECK(m["ft_samples_received"].get<uint64_t>() > 1000);
+  CHECK(m["ft_samples_lost"] == 0);
+  CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() > 500);
+  CHECK(m["link"]["clock_synced"] == true);
+  CHECK(m["commands_sent"].get<uint64_t>() > 1000);
+  CHECK(sm["commands_received"].get<uint64_t>() > 1000);
+  CHECK(sm["commands_applied"].get<uint64_t>() > 0);
+  CHECK(m["rejected"]["total"] == 0);
+  CHECK(sm["rejected"]["total"] == 0);
+  CHECK(sm["tare"]["samples"] == 200);
+}
+
+TEST_CASE("clock sync corrects a slave clock that is far off") {
+  Session s(directProfile({"slave.clock_offset_ms=250"}));
+  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
+  s.stop();
+  const auto m = s.master->metrics();
+  CHECK(m["link"]["clock_offset_ms"].get<double>() == doctest::Approx(250.0).epsilon(0.002));
+  // Without correction every delay would read about -250 ms (counted as underflow at 0) or
+  // +250 ms; corrected, loopback delays stay well under a few ms.
+  CHECK(m["ft_delay_ms"]["p50"].get<double>() < 5.0);
+  CHECK(m["ft_delay_ms"]["p50"].get<double>() > 0.0);
+}
+
+TEST_CASE("the haptic and control loops neither allocate, lock, wait nor write") {
+  if (!test::rtGuardActive()) {
+    MESSAGE("skipped: " << test::rtGuardStatus());
+    return;
+  }
+  test::rtGuardReset();
+  Session s(directProfile({"log.level=off"}));
+  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
+  const test::RtGuardCounts c = test::rtGuardCounts();
+  s.stop();
+  CHECK(c.alloc == 0);
+  CHECK(c.dealloc == 0);
+  CHECK(c.lock == 0);
+  CHECK(c.wait == 0);
+  CHECK(c.io == 0);
+  // The guard saw the loops run: thousands of ticks inside real-time sections.
+  CHECK(s.master->metrics()["haptic_ticks"].get<uint64_t>() > 1000);
+}
+
+TEST_CASE("hostile datagrams are counted and never move the arm") {
+  Profile p = directProfile();
+  SimSlaveDevices dev(p);
+  SlaveEngine slave(p, dev.arm, dev.fts);
+  slave.start();
+  asio::io_context io;
+  net::UdpChannel attacker(io, "127.0.0.1", 0, "attacker");
+  const auto to = net::resolvePeer("127.0.0.1", slave.controlPort(), "slave");
+
+  // A valid command as the seed, then garbage, truncations, corrupted headers and commands with
+  // poisoned values.
+  std::array<uint8_t, net::kMaxDatagram> buf{};
+  net::CommandMsg cmd;
+  cmd.X_base_hand.p = Vec3(0.4, 0.1, 0.1);
+  const size_t n = net::encode(net::Header{net::MsgType::kCommand, 1, nowNs()}, cmd, buf);
+  std::mt19937_64 rng(99);
+  const JointVector q_before = dev.arm.state().q;
+  int sent = 0;
+  for (int i = 0; i < 5000; ++i) {
+    std::vector<uint8_t> d(buf.begin(), buf.begin() + static_cast<long>(n));
+    switch (i % 5) {
+      case 0: d.assign(rng() % 2000, static_cast<uint8_t>(rng())); break;   // foreign
+      case 1: d.resize(rng() % n); break;                                   // truncated
+      case 2: d[rng() % 8] ^= 0xFF; break;                                  // corrupted header
+      case 3: std::fill(d.begin() + 24, d.begin() + 32, 0xFF); break;        // NaN position
+      default: {                                                            // 100 m away
+        const uint64_t bits = std::bit_cast<uint64_t>(100.0);
+        for (int k = 0; k < 8; ++k) d[24 + static_cast<size_t>(k)] = static_cast<uint8_t>(bits >> (8 * k));
+        break;
+      }
+    }
+    if (d.empty()) d.push_back(0);
+    if (d == std::vector<uint8_t>(buf.begin(), buf.begin() + static_cast<long>(n))) continue;
+    attacker.sendTo(d, to);
+    ++sent;
+    if (i % 200 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+  REQUIRE(waitFor([&] { return slave.status().rejected >= static_cast<uint64_t>(sent); }, 10.0));
+  slave.stop();
+  const auto m = slave.metrics();
+  CHECK(m["rejected"]["total"] == sent);
+  CHECK(m["commands_received"] == 0);
+  CHECK(m["arm"]["motions"] == 0);
+  CHECK(dev.arm.state().q == q_before);
+  CHECK(m["rejected"]["bad_magic"].get<int>() > 0);
+  CHECK(m["rejected"]["truncated"].get<int>() > 0);
+  CHECK(m["rejected"]["non_finite"].get<int>() > 0);
+  CHECK(m["rejected"]["out_of_range"].get<int>() > 0);
+}

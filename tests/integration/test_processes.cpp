@@ -1,0 +1,154 @@
+// Runs the real executables (tele-demo starting tele-slave, tele-link and tele-master as
+// processes on loopback) and checks what a user would: the FT delay follows the link delay,
+// hostile traffic on the ports is counted and harmless, bad input stops start-up with one line.
+#include <doctest/doctest.h>
+
+#include <sys/wait.h>
+
+#include <array>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+#include <thread>
+
+#include "tele/core/clock.hpp"
+#include "tele/core/metrics_json.hpp"
+#include "tele/net/udp_channel.hpp"
+
+namespace fs = std::filesystem;
+
+namespace {
+
+const std::string kBin = TELE_APPS_DIR;
+
+struct RunResult {
+  int code = -1;
+  std::string output;  // stdout and stderr
+};
+
+RunResult run(const std::string& cmd) {
+  RunResult r;
+  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
+  REQUIRE(p != nullptr);
+  std::array<char, 4096> buf{};
+  while (fgets(buf.data(), buf.size(), p)) r.output += buf.data();
+  const int status = pclose(p);
+  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+  return r;
+}
+
+// A UDP port that was free a moment ago (bind to 0, read, close).
+uint16_t freePort() {
+  asio::io_context io;
+  tele::net::UdpChannel ch(io, "127.0.0.1", 0, "probe");
+  const uint16_t port = ch.localPort();
+  ch.close();
+  return port;
+}
+
+std::string demoCommand(const std::string& dir, double delay_ms, uint16_t slave_port,
+                        uint16_t link_port, double duration_s) {
+  return kBin + "/tele-demo --duration " + std::to_string(duration_s) + " --metrics-dir " + dir +
+         " --set link.delay_ms=" + std::to_string(delay_ms) + " --set link.jitter_ms=0" +
+         " --set net.slave_control_port=" + std::to_string(slave_port) +
+         " --set link.master_port=" + std::to_string(link_port);
+}
+
+}  // namespace
+
+TEST_CASE("the measured FT delay follows the configured link delay (5 ms vs 20 ms)") {
+  const std::string base = (fs::temp_directory_path() / "tele_it_delay").string();
+  fs::remove_all(base);
+  double p50[2] = {0, 0};
+  const double delays[2] = {5.0, 20.0};
+  for (int i = 0; i < 2; ++i) {
+    const std::string dir = base + "/" + std::to_string(static_cast<int>(delays[i]));
+    const RunResult r = run(demoCommand(dir, delays[i], freePort(), freePort(), 6.0));
+    INFO(r.output);
+    REQUIRE(r.code == 0);
+    const auto m = tele::readJsonFile(dir + "/master.json");
+    const auto s = tele::readJsonFile(dir + "/slave.json");
+    const auto l = tele::readJsonFile(dir + "/link.json");
+    p50[i] = m["ft_delay_ms"]["p50"].get<double>();
+    CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() > 3000);
+    CHECK(m["ft_samples_lost"] == 0);
+    CHECK(s["commands_received"].get<uint64_t>() > 3000);
+    CHECK(l["to_master"]["dropped_loss"] == 0);
+    CHECK(m["link"]["rtt_ms"].get<double>() == doctest::Approx(2 * delays[i]).epsilon(0.1));
+    // Each run's delay is at least the link's and only a little more.
+    CHECK(p50[i] >= delays[i]);
+    CHECK(p50[i] < delays[i] + 2.0);
+  }
+  CHECK(p50[1] - p50[0] == doctest::Approx(15.0).epsilon(0.1));  // 15 +- 1.5 ms
+}
+
+TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing crashes") {
+  const std::string dir = (fs::temp_directory_path() / "tele_it_hostile").string();
+  fs::remove_all(dir);
+  const uint16_t slave_port = freePort();
+  const uint16_t link_port = freePort();
+  RunResult r;
+  std::thread demo([&] { r = run(demoCommand(dir, 5.0, slave_port, link_port, 6.0)); });
+  // Wait until the slave has written its log line saying it is ready, then attack both ports.
+  const int64_t deadline = tele::nowNs() + tele::sToNs(15.0);
+  while (tele::nowNs() < deadline && !fs::exists(dir + "/master.log")) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  asio::io_context io;
+  tele::net::UdpChannel attacker(io, "127.0.0.1", 0, "attacker");
+  const auto to_slave = tele::net::resolvePeer("127.0.0.1", slave_port, "slave");
+  const auto to_link = tele::net::resolvePeer("127.0.0.1", link_port, "link");
+  int sent = 0;
+  for (int i = 0; i < 1000; ++i) {
+    std::vector<uint8_t> junk(static_cast<size_t>(1 + (i * 37) % 1400), static_cast<uint8_t>(i));
+    if (attacker.sendTo(junk, i % 2 ? to_slave : to_link)) ++sent;
+    if (i % 100 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(2));
+  }
+  demo.join();
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  const auto s = tele::readJsonFile(dir + "/slave.json");
+  const auto m = tele::readJsonFile(dir + "/master.json");
+  // Junk sent to the link is relayed to the slave, so the slave sees all of it.
+  CHECK(s["rejected"]["bad_magic"].get<int>() + s["rejected"]["truncated"].get<int>() == sent);
+  CHECK(m["ft_samples_lost"] == 0);
+  CHECK(s["commands_refused"]["invalid"] == 0);
+}
+
+TEST_CASE("bad configuration and command-line values stop start-up with one clear line") {
+  struct Case {
+    std::string args;
+    std::string expect;
+  };
+  const Case cases[] = {
+      {"--set link.loss=2", "key 'link.loss' = 2.0 is out of range"},
+      {"--set link.nosuch=1", "unknown key 'link.nosuch'"},
+      {"--set link.delay_ms=fast", "key 'link.delay_ms' must be a number"},
+      {"--profile nosuchprofile", "unknown profile 'nosuchprofile'"},
+      {"--profile /nonexistent/p.toml", "cannot read profile file '/nonexistent/p.toml'"},
+      {"--duration -3", "--duration"},
+      {"--bogus-flag", "bogus"},
+  };
+  for (const char* exe : {"tele-master", "tele-slave", "tele-link", "tele-demo"}) {
+    for (const auto& c : cases) {
+      const RunResult r = run(kBin + "/" + exe + " " + c.args + " --duration 1");
+      INFO(exe << " " << c.args << " -> " << r.output);
+      CHECK(r.code != 0);
+      CHECK(r.output.find(c.expect) != std::string::npos);
+      // One line, and nothing started (no "ready").
+      CHECK(std::count(r.output.begin(), r.output.end(), '\n') == 1);
+      CHECK(r.output.find("ready") == std::string::npos);
+    }
+  }
+}
+
+TEST_CASE("a port in use is a clear start-up error") {
+  asio::io_context io;
+  tele::net::UdpChannel squatter(io, "127.0.0.1", 0, "squatter");
+  const RunResult r = run(kBin + "/tele-slave --duration 1 --set net.slave_control_port=" +
+                          std::to_string(squatter.localPort()));
+  INFO(r.output);
+  CHECK(r.code != 0);
+  CHECK(r.output.find("slave control: cannot bind UDP 127.0.0.1:") != std::string::npos);
+}

@@ -1,0 +1,80 @@
+#include <doctest/doctest.h>
+
+#include <random>
+
+#include "tele/core/clock.hpp"
+#include "tele/net/clock_sync.hpp"
+
+using namespace tele;
+using tele::net::ClockSync;
+
+TEST_CASE("a known offset is recovered through symmetric jittered delays") {
+  const int64_t offset = msToNs(123.456);  // slave clock minus master clock
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> jitter(0.0, 0.5);
+  ClockSync sync;
+  int64_t t_master = sToNs(1000.0);
+  for (int i = 0; i < 50; ++i) {
+    const int64_t t1 = t_master;
+    const int64_t up = msToNs(5.0 + std::abs(jitter(rng)));
+    const int64_t t2 = t1 + up + offset;
+    const int64_t t3 = t2 + 20'000;  // slave turnaround 20 us
+    const int64_t down = msToNs(5.0 + std::abs(jitter(rng)));
+    const int64_t t4 = t3 - offset + down;
+    REQUIRE(sync.addSample(t1, t2, t3, t4));
+    t_master += msToNs(100.0);
+  }
+  const auto& e = sync.estimate();
+  CHECK(e.valid);
+  // The median of the faster half: a single exchange is off by up to a jitter sigma, the
+  // estimate by a small fraction of it.
+  CHECK(std::abs(nsToMs(e.offset_ns - offset)) < 0.15);
+  CHECK(nsToMs(e.rtt_ns) == doctest::Approx(10.0).epsilon(0.05));
+}
+
+TEST_CASE("an asymmetric path biases the offset by half the asymmetry, as NTP does") {
+  ClockSync sync;
+  const int64_t offset = -msToNs(40.0);
+  const int64_t t1 = sToNs(5.0);
+  const int64_t t2 = t1 + msToNs(8.0) + offset;
+  const int64_t t3 = t2;
+  const int64_t t4 = t3 - offset + msToNs(2.0);
+  REQUIRE(sync.addSample(t1, t2, t3, t4));
+  CHECK(nsToMs(sync.estimate().offset_ns - offset) == doctest::Approx(3.0));
+  CHECK(nsToMs(sync.estimate().rtt_ns) == doctest::Approx(10.0));
+}
+
+TEST_CASE("exchanges delayed by queueing do not bias the estimate") {
+  ClockSync sync;
+  const int64_t offset = msToNs(7.0);
+  for (int i = 0; i < ClockSync::kWindow; ++i) {
+    const int64_t t1 = sToNs(1.0) + i * msToNs(100);
+    // Every third exchange waits 30 ms in a queue on the way up.
+    const int64_t up = msToNs(5.0) + (i % 3 == 0 ? msToNs(30.0) : 0);
+    const int64_t t2 = t1 + up + offset;
+    REQUIRE(sync.addSample(t1, t2, t2, t2 - offset + msToNs(5.0)));
+  }
+  CHECK(sync.estimate().offset_ns == offset);
+  CHECK(nsToMs(sync.estimate().rtt_ns) == doctest::Approx(10.0));
+}
+
+TEST_CASE("the faster exchange of a short window wins") {
+  ClockSync sync;
+  const int64_t t = sToNs(1.0);
+  // A queued exchange (20 ms up) then a clean one (1 ms each way); offset 0.
+  REQUIRE(sync.addSample(t, t + msToNs(20), t + msToNs(20), t + msToNs(21)));
+  REQUIRE(sync.addSample(t + msToNs(100), t + msToNs(101), t + msToNs(101), t + msToNs(102)));
+  CHECK(sync.estimate().offset_ns == 0);
+  CHECK(sync.estimate().rtt_ns == msToNs(2));
+  CHECK(sync.estimate().rtt_last_ns == msToNs(2));
+  CHECK(sync.estimate().samples == 2);
+}
+
+TEST_CASE("inconsistent timestamps are refused") {
+  ClockSync sync;
+  CHECK_FALSE(sync.addSample(100, 50, 40, 200));  // t3 < t2
+  CHECK_FALSE(sync.addSample(100, 0, 500, 200));  // turnaround longer than the round trip
+  CHECK_FALSE(sync.addSample(100, 0, 0, 50));     // t4 < t1
+  CHECK(sync.rejected() == 3);
+  CHECK_FALSE(sync.estimate().valid);
+}
