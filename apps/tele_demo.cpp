@@ -172,8 +172,8 @@ int main(int argc, char** argv) {
               << m["ft_samples_received"] << ", lost " << m["ft_samples_lost"] << "\n"
               << "Commands: sent " << m["commands_sent"] << ", received by the slave "
               << s["commands_received"] << ", applied " << s["commands_applied"] << "\n"
-              << "Force on the hand: last " << m["force"]["last_N"] << " N, clamped "
-              << m["force"]["clamped"] << " times\n"
+              << "Force on the hand: peak " << fixed(m["force"]["peak_N"]) << " N, clamped to "
+              << fixed(p.master.max_force_N) << " N " << m["force"]["clamped"] << " times\n"
               << "Link: RTT " << fixed(m["link"]["rtt_ms"], 2) << " ms, clock offset "
               << fixed(m["link"]["clock_offset_ms"], 3) << " ms, state " << m["link"]["state"]
               << "\n"

@@ -14,8 +14,9 @@ int main(int argc, char** argv) {
                "tele-slave"};
   tele::CommonArgs args;
   tele::addCommonOptions(app, args);
-  bool status = false;
-  app.add_flag("--status", status, "Print a status line every second");
+  double status_period_s = 0.0;
+  app.add_option("--status", status_period_s, "Print a status line every S seconds (0: none)")
+      ->check(CLI::Range(0.0, 3600.0));
   return tele::runMain(argc, argv, app, [&] {
     const tele::Profile p = args.load();
     if (args.print_profile) {
@@ -27,8 +28,9 @@ int main(int argc, char** argv) {
     tele::SlaveEngine engine(p, dev.arm, dev.fts);
     engine.start();
     std::cout << "tele-slave: ready, control port " << engine.controlPort() << std::endl;
-    tele::app::runUntilStopped(stop, args.duration_s, 1.0, [&](double t) {
-      if (!status) return;
+    tele::app::runUntilStopped(stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0,
+                               [&](double t) {
+      if (status_period_s <= 0) return;
       const tele::SlaveStatus s = engine.status();
       std::cout << "status: t=" << tele::app::fixed(t, 1) << "s link " << s.link_state
                 << " commands " << s.commands_received << " ft sent " << s.ft_samples_sent

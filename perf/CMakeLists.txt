@@ -13,4 +13,11 @@ add_executable(tele-bare-loop bare_loop.cpp)
 target_link_libraries(tele-bare-loop PRIVATE tele::threads CLI11::CLI11
                                              nlohmann_json::nlohmann_json tele_options)
 
-# net benchmarks: added by the lead
+# Wire codec cost per message on the force path.
+add_executable(codec_bench net/codec_bench.cpp)
+target_link_libraries(codec_bench PRIVATE tele::net benchmark::benchmark tele_options)
+
+# Force path end to end: tele-demo sessions beside the bare loop, medians over repeats.
+add_executable(tele-ft-bench ft_path_bench.cpp)
+target_link_libraries(tele-ft-bench PRIVATE tele::config CLI11::CLI11 tele_options)
+add_dependencies(tele-ft-bench tele-demo tele-master tele-slave tele-link tele-bare-loop)

@@ -28,10 +28,10 @@ struct FtArrival {
 };
 
 Quat rpyDeg(const std::array<double, 3>& rpy) {
-  constexpr double k = 3.14159265358979323846 / 180.0;
-  return Quat(Eigen::AngleAxisd(rpy[2] * k, Vec3::UnitZ()) *
-              Eigen::AngleAxisd(rpy[1] * k, Vec3::UnitY()) *
-              Eigen::AngleAxisd(rpy[0] * k, Vec3::UnitX()));
+  constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+  return Quat(Eigen::AngleAxisd(rpy[2] * kDegToRad, Vec3::UnitZ()) *
+              Eigen::AngleAxisd(rpy[1] * kDegToRad, Vec3::UnitY()) *
+              Eigen::AngleAxisd(rpy[0] * kDegToRad, Vec3::UnitX()));
 }
 
 TeleopParams teleopParams(const Profile& p) {
@@ -113,6 +113,10 @@ struct MasterEngine::Impl {
       }
     }
     for (int i = 0; i < 3; ++i) force_N[static_cast<size_t>(i)].store(f[i], std::memory_order_relaxed);
+    const double magnitude = f.norm();
+    if (magnitude > peak_force_N.load(std::memory_order_relaxed)) {
+      peak_force_N.store(magnitude, std::memory_order_relaxed);
+    }
     return aligner.onTick(t.deadline_ns, fresh, newest.arrival_ns);
   }
 
@@ -244,6 +248,7 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> ft_unsynced{0};
   std::atomic<int64_t> newest_sensed_master_ns{0};
   std::array<std::atomic<double>, 3> force_N{};
+  std::atomic<double> peak_force_N{0.0};
 
   // Receive-thread state.
   net::ClockSync sync;
@@ -395,6 +400,7 @@ nlohmann::json MasterEngine::metrics() const {
       {"command_send_failures", m.channel ? m.channel->sendFailures() : 0},
       {"force",
        {{"last_N", {f[0], f[1], f[2]}},
+        {"peak_N", m.peak_force_N.load()},
         {"clamped", m.fmap.clampCount()},
         {"rate_limited", m.fmap.rateLimitCount()}}},
       {"link",
