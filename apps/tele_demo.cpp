@@ -84,7 +84,9 @@ int main(int argc, char** argv) {
       a.insert(a.end(), extra.begin(), extra.end());
       return a;
     };
-    auto logOf = [&](const std::string& side) { return (fs::path(dir) / (side + ".log")).string(); };
+    auto logOf = [&](const std::string& side) {
+      return (fs::path(dir) / (side + ".log")).string();
+    };
     for (const char* side : {"slave", "link", "master"}) {
       fs::remove(fs::path(dir) / (std::string(side) + ".json"));
       std::ofstream(logOf(side), std::ios::trunc);
@@ -120,13 +122,16 @@ int main(int argc, char** argv) {
       for (const auto& line : master->readLines()) {
         master_out << line << "\n";
         if (line.rfind("status: ", 0) == 0) {
-          if (tty) std::cout << "\r\033[K" << line.substr(8) << std::flush;
-          else std::cout << line.substr(8) << "\n" << std::flush;
+          if (tty)
+            std::cout << "\r\033[K" << line.substr(8) << std::flush;
+          else
+            std::cout << line.substr(8) << "\n" << std::flush;
         }
       }
       for (auto* c : {slave.get(), link.get()}) {
         if (!c) continue;
-        for (const auto& line : c->readLines()) (c == slave.get() ? slave_out : link_out) << line << "\n";
+        for (const auto& line : c->readLines())
+          (c == slave.get() ? slave_out : link_out) << line << "\n";
       }
     };
     const int64_t t_end = tele::nowNs() + tele::sToNs(args.duration_s);
@@ -135,7 +140,8 @@ int main(int argc, char** argv) {
       relay();
       int code = 0;
       for (auto* c : {slave.get(), link.get(), master.get()}) {
-        if (c && c->exited(code)) failed = c->name() + " exited early with code " + std::to_string(code);
+        if (c && c->exited(code))
+          failed = c->name() + " exited early with code " + std::to_string(code);
       }
       if (!failed.empty()) break;
     }

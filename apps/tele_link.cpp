@@ -54,8 +54,8 @@ int main(int argc, char** argv) {
     const auto m = relay.metrics();
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);
     std::cout << "summary: to slave forwarded " << m["to_slave"]["forwarded"] << " of "
-              << m["to_slave"]["received"] << ", to master forwarded " << m["to_master"]["forwarded"]
-              << " of " << m["to_master"]["received"] << std::endl;
+              << m["to_slave"]["received"] << ", to master forwarded "
+              << m["to_master"]["forwarded"] << " of " << m["to_master"]["received"] << std::endl;
     return 0;
   });
 }

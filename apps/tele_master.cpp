@@ -29,16 +29,17 @@ int main(int argc, char** argv) {
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
     using tele::app::fixed;
-    tele::app::runUntilStopped(stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0,
-                               [&](double t) {
-      if (status_period_s <= 0) return;
-      const tele::MasterStatus s = engine.status();
-      std::cout << "status: t=" << fixed(t, 1) << "s | FT delay p50 " << fixed(s.ft_delay_ms_p50, 2)
-                << " ms p99 " << fixed(s.ft_delay_ms_p99, 2) << " ms (" << s.ft_samples
-                << " samples) | force " << fixed(s.force_N, 2) << " N | RTT "
-                << (s.clock_synced ? fixed(s.rtt_ms, 2) + " ms" : std::string("-")) << " | link "
-                << s.link_state << " | lost " << s.ft_lost << std::endl;
-    });
+    tele::app::runUntilStopped(
+        stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0, [&](double t) {
+          if (status_period_s <= 0) return;
+          const tele::MasterStatus s = engine.status();
+          std::cout << "status: t=" << fixed(t, 1) << "s | FT delay p50 "
+                    << fixed(s.ft_delay_ms_p50, 2) << " ms p99 " << fixed(s.ft_delay_ms_p99, 2)
+                    << " ms (" << s.ft_samples << " samples) | force " << fixed(s.force_N, 2)
+                    << " N | RTT "
+                    << (s.clock_synced ? fixed(s.rtt_ms, 2) + " ms" : std::string("-"))
+                    << " | link " << s.link_state << " | lost " << s.ft_lost << std::endl;
+        });
     engine.stop();
     const auto m = engine.metrics();
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);
@@ -46,8 +47,8 @@ int main(int argc, char** argv) {
     std::cout << "summary: FT delay p50 " << fixed(d["p50"].get<double>(), 3) << " ms p99 "
               << fixed(d["p99"].get<double>(), 3) << " ms max " << fixed(d["max"].get<double>(), 3)
               << " ms over " << d["count"] << " samples, lost " << m["ft_samples_lost"]
-              << ", haptic wake p99 "
-              << fixed(m["haptic_wake_latency_us"]["p99"].get<double>(), 1) << " us" << std::endl;
+              << ", haptic wake p99 " << fixed(m["haptic_wake_latency_us"]["p99"].get<double>(), 1)
+              << " us" << std::endl;
     return 0;
   });
 }

@@ -10,8 +10,9 @@
 
 int main(int argc, char** argv) {
   tele::StopSignals stop;
-  CLI::App app{"tele-slave: the slave side (arm, force-torque sensor) of a tele-manipulation session",
-               "tele-slave"};
+  CLI::App app{
+      "tele-slave: the slave side (arm, force-torque sensor) of a tele-manipulation session",
+      "tele-slave"};
   tele::CommonArgs args;
   tele::addCommonOptions(app, args);
   double status_period_s = 0.0;
@@ -28,15 +29,15 @@ int main(int argc, char** argv) {
     tele::SlaveEngine engine(p, dev.arm, dev.fts);
     engine.start();
     std::cout << "tele-slave: ready, control port " << engine.controlPort() << std::endl;
-    tele::app::runUntilStopped(stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0,
-                               [&](double t) {
-      if (status_period_s <= 0) return;
-      const tele::SlaveStatus s = engine.status();
-      std::cout << "status: t=" << tele::app::fixed(t, 1) << "s link " << s.link_state
-                << " commands " << s.commands_received << " ft sent " << s.ft_samples_sent
-                << " force " << tele::app::fixed(s.force_N, 2) << " N"
-                << (s.moving ? " moving" : "") << std::endl;
-    });
+    tele::app::runUntilStopped(
+        stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0, [&](double t) {
+          if (status_period_s <= 0) return;
+          const tele::SlaveStatus s = engine.status();
+          std::cout << "status: t=" << tele::app::fixed(t, 1) << "s link " << s.link_state
+                    << " commands " << s.commands_received << " ft sent " << s.ft_samples_sent
+                    << " force " << tele::app::fixed(s.force_N, 2) << " N"
+                    << (s.moving ? " moving" : "") << std::endl;
+        });
     engine.stop();
     const auto m = engine.metrics();
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);

@@ -47,7 +47,8 @@ int main() {
     // One profile for both engines: a direct loopback link (no emulator process), any free
     // port for the slave, the master told where it landed.
     tele::Profile profile = tele::loadProfile(
-        "default", {"link.enabled=false", "net.slave_control_port=0", "realtime.lock_memory=false"});
+        "default",
+        {"link.enabled=false", "net.slave_control_port=0", "realtime.lock_memory=false"});
 
     tele::SimSlaveDevices slave_devices(profile);
     tele::SlaveEngine slave(profile, slave_devices.arm, slave_devices.fts);

@@ -53,9 +53,8 @@ int run(const Options& opt) {
   if (period_ns <= 0) throw tele::ConfigError("--rate-hz: too high");
 
   const bool locked = opt.mlock && tele::lockProcessMemory(opt.enforce);
-  tele::PeriodicThread loop(cfg, period_ns, [](const tele::TickInfo&) noexcept {
-    return int64_t{0};
-  });
+  tele::PeriodicThread loop(cfg, period_ns,
+                            [](const tele::TickInfo&) noexcept { return int64_t{0}; });
   loop.start();
   std::this_thread::sleep_for(std::chrono::nanoseconds(tele::sToNs(opt.duration_s)));
   loop.stop();
@@ -72,16 +71,14 @@ int run(const Options& opt) {
   std::printf("tele-bare-loop: %.0f Hz for %.1f s, %s, affinity %s%s\n", opt.rate_hz,
               opt.duration_s, policy.c_str(), affinity.c_str(), locked ? ", memory locked" : "");
   if (!rt.warning.empty()) std::printf("  not granted: %s\n", rt.warning.c_str());
-  std::printf("wake latency (us): p50 %.1f  p99 %.1f  p99.9 %.1f  max %.1f  (%llu ticks)\n",
-              p50_us, p99_us, p999_us, max_us, static_cast<unsigned long long>(s.count));
-  std::printf("missed deadlines: %llu\n",
-              static_cast<unsigned long long>(loop.missedDeadlines()));
+  std::printf("wake latency (us): p50 %.1f  p99 %.1f  p99.9 %.1f  max %.1f  (%llu ticks)\n", p50_us,
+              p99_us, p999_us, max_us, static_cast<unsigned long long>(s.count));
+  std::printf("missed deadlines: %llu\n", static_cast<unsigned long long>(loop.missedDeadlines()));
 
   if (!opt.json_path.empty()) {
     nlohmann::json j;
-    j["wake_latency_us"] = {{"p50", p50_us},   {"p99", p99_us},
-                            {"p999", p999_us}, {"max", max_us},
-                            {"mean", s.mean() / 1e3}, {"count", s.count}};
+    j["wake_latency_us"] = {{"p50", p50_us}, {"p99", p99_us},          {"p999", p999_us},
+                            {"max", max_us}, {"mean", s.mean() / 1e3}, {"count", s.count}};
     j["missed_deadlines"] = loop.missedDeadlines();
     j["fifo"] = rt.fifo;
     j["affinity"] = rt.affinity;

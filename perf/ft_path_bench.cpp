@@ -30,7 +30,9 @@ double median(std::vector<double> v) {
   return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2);
 }
 
-std::string quoteArg(const std::string& s) { return "'" + s + "'"; }
+std::string quoteArg(const std::string& s) {
+  return "'" + s + "'";
+}
 
 }  // namespace
 
@@ -62,9 +64,9 @@ int main(int argc, char** argv) {
     for (int r = 0; r < repeats; ++r) {
       const fs::path dir = fs::path(out) / ("run" + std::to_string(r));
       fs::create_directories(dir);
-      std::string demo = quoteArg((apps / "tele-demo").string()) + " --profile " + quoteArg(profile) +
-                         " --duration " + std::to_string(duration_s) + " --metrics-dir " +
-                         quoteArg(dir.string());
+      std::string demo = quoteArg((apps / "tele-demo").string()) + " --profile " +
+                         quoteArg(profile) + " --duration " + std::to_string(duration_s) +
+                         " --metrics-dir " + quoteArg(dir.string());
       for (const auto& s : sets) demo += " --set " + quoteArg(s);
       const std::string bare = quoteArg((bin / "tele-bare-loop").string()) + " --duration " +
                                std::to_string(duration_s + 1.0) + " --priority " +
@@ -76,7 +78,8 @@ int main(int argc, char** argv) {
       std::thread t([&] { bare_rc = std::system((bare + " > /dev/null").c_str()); });
       demo_rc = std::system((demo + " > " + quoteArg((dir / "demo.out").string())).c_str());
       t.join();
-      if (demo_rc != 0 || bare_rc != 0) throw tele::Error("run " + std::to_string(r) + " failed; see " + dir.string());
+      if (demo_rc != 0 || bare_rc != 0)
+        throw tele::Error("run " + std::to_string(r) + " failed; see " + dir.string());
       const auto m = tele::readJsonFile((dir / "master.json").string());
       const auto b = tele::readJsonFile((dir / "bare.json").string());
       const double p50 = m["ft_delay_ms"]["p50"], p99 = m["ft_delay_ms"]["p99"];
@@ -94,10 +97,11 @@ int main(int argc, char** argv) {
                 << p99 << " ms (+" << p99 - link_ms << "), lost " << lost << "; wake p99 haptic "
                 << h99 << " us, bare " << b99 << " us, ratio " << h99 / b99 << std::endl;
     }
-    std::cout << "median of " << repeats << " runs (link " << link_ms << " ms one way): FT delay p50 +"
-              << median(p50s) - link_ms << " ms, p99 +" << median(p99s) - link_ms
-              << " ms; lost " << lost_total << "; wake p99 haptic " << median(haptic99)
-              << " us vs bare " << median(bare99) << " us, ratio " << median(ratios) << "\n";
+    std::cout << "median of " << repeats << " runs (link " << link_ms
+              << " ms one way): FT delay p50 +" << median(p50s) - link_ms << " ms, p99 +"
+              << median(p99s) - link_ms << " ms; lost " << lost_total << "; wake p99 haptic "
+              << median(haptic99) << " us vs bare " << median(bare99) << " us, ratio "
+              << median(ratios) << "\n";
     return 0;
   } catch (const std::exception& e) {
     std::cerr << "tele-ft-bench: " << e.what() << "\n";

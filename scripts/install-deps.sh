@@ -8,7 +8,7 @@ packages=(
   libeigen3-dev libturbojpeg0-dev libjpeg62-turbo-dev
   libboost-dev libasio-dev libspdlog-dev libfmt-dev
   doctest-dev libtomlplusplus-dev nlohmann-json3-dev libcli11-dev libbenchmark-dev
-  clang-format
+  clang-format clang-tidy
 )
 
 missing=()

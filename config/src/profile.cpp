@@ -55,7 +55,9 @@ std::string showDouble(double v) {
   if (s.find_first_of(".eE") == std::string::npos && std::isfinite(v)) s += ".0";
   return s;
 }
-std::string quote(const std::string& s) { return "\"" + s + "\""; }
+std::string quote(const std::string& s) {
+  return "\"" + s + "\"";
+}
 std::string showVec3(const std::array<double, 3>& a) {
   return "[" + showDouble(a[0]) + ", " + showDouble(a[1]) + ", " + showDouble(a[2]) + "]";
 }
@@ -68,24 +70,35 @@ std::string showCpus(const std::vector<int>& c) {
 // Schema builders: each binds a key to a field reached by a getter lambda.
 template <typename F>
 KeyDef num(std::string key, double lo, double hi, F field) {
-  return KeyDef{std::move(key), Kind::kDouble, lo, hi, {},
+  return KeyDef{std::move(key),
+                Kind::kDouble,
+                lo,
+                hi,
+                {},
                 [field](Profile& p, const Value& v) { field(p) = std::get<double>(v); },
                 [field](const Profile& p) { return showDouble(field(const_cast<Profile&>(p))); }};
 }
 template <typename F>
 KeyDef integer(std::string key, double lo, double hi, F field) {
-  return KeyDef{std::move(key), Kind::kInt, lo, hi, {},
-                [field](Profile& p, const Value& v) {
-                  using T = std::remove_reference_t<decltype(field(p))>;
-                  field(p) = static_cast<T>(std::get<int64_t>(v));
-                },
-                [field](const Profile& p) {
-                  return std::to_string(field(const_cast<Profile&>(p)));
-                }};
+  return KeyDef{
+      std::move(key),
+      Kind::kInt,
+      lo,
+      hi,
+      {},
+      [field](Profile& p, const Value& v) {
+        using T = std::remove_reference_t<decltype(field(p))>;
+        field(p) = static_cast<T>(std::get<int64_t>(v));
+      },
+      [field](const Profile& p) { return std::to_string(field(const_cast<Profile&>(p))); }};
 }
 template <typename F>
 KeyDef boolean(std::string key, F field) {
-  return KeyDef{std::move(key), Kind::kBool, 0, 1, {},
+  return KeyDef{std::move(key),
+                Kind::kBool,
+                0,
+                1,
+                {},
                 [field](Profile& p, const Value& v) { field(p) = std::get<bool>(v); },
                 [field](const Profile& p) {
                   return std::string(field(const_cast<Profile&>(p)) ? "true" : "false");
@@ -93,19 +106,32 @@ KeyDef boolean(std::string key, F field) {
 }
 template <typename F>
 KeyDef text(std::string key, std::vector<std::string> choices, F field) {
-  return KeyDef{std::move(key), Kind::kString, 0, 0, std::move(choices),
+  return KeyDef{std::move(key),
+                Kind::kString,
+                0,
+                0,
+                std::move(choices),
                 [field](Profile& p, const Value& v) { field(p) = std::get<std::string>(v); },
                 [field](const Profile& p) { return quote(field(const_cast<Profile&>(p))); }};
 }
 template <typename F>
 KeyDef vec3(std::string key, double lo, double hi, F field) {
-  return KeyDef{std::move(key), Kind::kVec3, lo, hi, {},
-                [field](Profile& p, const Value& v) { field(p) = std::get<std::array<double, 3>>(v); },
-                [field](const Profile& p) { return showVec3(field(const_cast<Profile&>(p))); }};
+  return KeyDef{
+      std::move(key),
+      Kind::kVec3,
+      lo,
+      hi,
+      {},
+      [field](Profile& p, const Value& v) { field(p) = std::get<std::array<double, 3>>(v); },
+      [field](const Profile& p) { return showVec3(field(const_cast<Profile&>(p))); }};
 }
 template <typename F>
 KeyDef cpus(const std::string& key, F field) {
-  return KeyDef{key, Kind::kCpuList, 0, 0, {},
+  return KeyDef{key,
+                Kind::kCpuList,
+                0,
+                0,
+                {},
                 [key, field](Profile& p, const Value& v) {
                   field(p) = parseCpuList(std::get<std::string>(v), "key '" + key + "'");
                 },
@@ -132,10 +158,14 @@ void addLinkDirectionKeys(std::vector<KeyDef>& s, const std::string& prefix, boo
     double lo, hi;
   };
   const Item items[] = {
-      {"delay_ms", &D::delay_ms, 0, 10000},       {"jitter_ms", &D::jitter_ms, 0, 1000},
-      {"loss", &D::loss, 0, 1},                    {"reorder", &D::reorder, 0, 1},
-      {"reorder_ms", &D::reorder_ms, 0, 10000},    {"duplicate", &D::duplicate, 0, 1},
-      {"bandwidth_mbps", &D::bandwidth_mbps, 0, 100000}, {"burst_kb", &D::burst_kb, 1, 1e6},
+      {"delay_ms", &D::delay_ms, 0, 10000},
+      {"jitter_ms", &D::jitter_ms, 0, 1000},
+      {"loss", &D::loss, 0, 1},
+      {"reorder", &D::reorder, 0, 1},
+      {"reorder_ms", &D::reorder_ms, 0, 10000},
+      {"duplicate", &D::duplicate, 0, 1},
+      {"bandwidth_mbps", &D::bandwidth_mbps, 0, 100000},
+      {"burst_kb", &D::burst_kb, 1, 1e6},
       {"queue_kb", &D::queue_kb, 1, 1e7},
   };
   for (const auto& it : items) {
@@ -154,77 +184,154 @@ void addLinkDirectionKeys(std::vector<KeyDef>& s, const std::string& prefix, boo
 const std::vector<KeyDef>& schema() {
   static const std::vector<KeyDef> s = [] {
     std::vector<KeyDef> k;
-    k.push_back(text("profile.name", {}, [](Profile& p) -> auto& { return p.profile.name; }));
-    k.push_back(integer("profile.version", 1, 1000000, [](Profile& p) -> auto& { return p.profile.version; }));
-    k.push_back(text("profile.description", {}, [](Profile& p) -> auto& { return p.profile.description; }));
+    k.push_back(text(
+        "profile.name", {}, [](Profile & p) -> auto& { return p.profile.name; }));
+    k.push_back(integer(
+        "profile.version", 1, 1000000, [](Profile & p) -> auto& { return p.profile.version; }));
+    k.push_back(text(
+        "profile.description", {}, [](Profile & p) -> auto& { return p.profile.description; }));
 
-    k.push_back(boolean("link.enabled", [](Profile& p) -> auto& { return p.link.enabled; }));
-    k.push_back(text("link.host", {}, [](Profile& p) -> auto& { return p.link.host; }));
-    k.push_back(integer("link.master_port", 1, 65535, [](Profile& p) -> auto& { return p.link.master_port; }));
-    k.push_back(integer("link.seed", 0, 9.007e15, [](Profile& p) -> auto& { return p.link.seed; }));
+    k.push_back(boolean(
+        "link.enabled", [](Profile & p) -> auto& { return p.link.enabled; }));
+    k.push_back(text(
+        "link.host", {}, [](Profile & p) -> auto& { return p.link.host; }));
+    k.push_back(integer(
+        "link.master_port", 1, 65535, [](Profile & p) -> auto& { return p.link.master_port; }));
+    k.push_back(integer(
+        "link.seed", 0, 9.007e15, [](Profile & p) -> auto& { return p.link.seed; }));
     addLinkDirectionKeys(k, "link.", true, true);
     addLinkDirectionKeys(k, "link.to_slave.", true, false);
     addLinkDirectionKeys(k, "link.to_master.", false, true);
 
-    k.push_back(text("net.slave_host", {}, [](Profile& p) -> auto& { return p.net.slave_host; }));
-    k.push_back(integer("net.slave_control_port", 0, 65535, [](Profile& p) -> auto& { return p.net.slave_control_port; }));
-    k.push_back(text("net.master_host", {}, [](Profile& p) -> auto& { return p.net.master_host; }));
-    k.push_back(integer("net.master_control_port", 0, 65535, [](Profile& p) -> auto& { return p.net.master_control_port; }));
-    k.push_back(num("net.heartbeat_ms", 1, 10000, [](Profile& p) -> auto& { return p.net.heartbeat_ms; }));
-    k.push_back(num("net.clock_sync_ms", 10, 60000, [](Profile& p) -> auto& { return p.net.clock_sync_ms; }));
-    k.push_back(num("net.link_timeout_ms", 5, 60000, [](Profile& p) -> auto& { return p.net.link_timeout_ms; }));
+    k.push_back(text(
+        "net.slave_host", {}, [](Profile & p) -> auto& { return p.net.slave_host; }));
+    k.push_back(integer(
+        "net.slave_control_port", 0, 65535,
+        [](Profile & p) -> auto& { return p.net.slave_control_port; }));
+    k.push_back(text(
+        "net.master_host", {}, [](Profile & p) -> auto& { return p.net.master_host; }));
+    k.push_back(integer(
+        "net.master_control_port", 0, 65535,
+        [](Profile & p) -> auto& { return p.net.master_control_port; }));
+    k.push_back(num(
+        "net.heartbeat_ms", 1, 10000, [](Profile & p) -> auto& { return p.net.heartbeat_ms; }));
+    k.push_back(num(
+        "net.clock_sync_ms", 10, 60000, [](Profile & p) -> auto& { return p.net.clock_sync_ms; }));
+    k.push_back(num(
+        "net.link_timeout_ms", 5, 60000,
+        [](Profile & p) -> auto& { return p.net.link_timeout_ms; }));
 
-    k.push_back(boolean("realtime.enforce", [](Profile& p) -> auto& { return p.realtime.enforce; }));
-    k.push_back(boolean("realtime.lock_memory", [](Profile& p) -> auto& { return p.realtime.lock_memory; }));
-    k.push_back(integer("realtime.haptic_priority", 0, 99, [](Profile& p) -> auto& { return p.realtime.haptic_priority; }));
-    k.push_back(integer("realtime.control_priority", 0, 99, [](Profile& p) -> auto& { return p.realtime.control_priority; }));
-    k.push_back(integer("realtime.receive_priority", 0, 99, [](Profile& p) -> auto& { return p.realtime.receive_priority; }));
-    k.push_back(integer("realtime.link_priority", 0, 99, [](Profile& p) -> auto& { return p.realtime.link_priority; }));
-    k.push_back(cpus("realtime.haptic_cpus", [](Profile& p) -> auto& { return p.realtime.haptic_cpus; }));
-    k.push_back(cpus("realtime.control_cpus", [](Profile& p) -> auto& { return p.realtime.control_cpus; }));
+    k.push_back(boolean(
+        "realtime.enforce", [](Profile & p) -> auto& { return p.realtime.enforce; }));
+    k.push_back(boolean(
+        "realtime.lock_memory", [](Profile & p) -> auto& { return p.realtime.lock_memory; }));
+    k.push_back(integer(
+        "realtime.haptic_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.realtime.haptic_priority; }));
+    k.push_back(integer(
+        "realtime.control_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.realtime.control_priority; }));
+    k.push_back(integer(
+        "realtime.receive_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.realtime.receive_priority; }));
+    k.push_back(integer(
+        "realtime.link_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.realtime.link_priority; }));
+    k.push_back(cpus(
+        "realtime.haptic_cpus", [](Profile & p) -> auto& { return p.realtime.haptic_cpus; }));
+    k.push_back(cpus(
+        "realtime.control_cpus", [](Profile & p) -> auto& { return p.realtime.control_cpus; }));
 
-    k.push_back(num("master.haptic_rate_hz", 100, 10000, [](Profile& p) -> auto& { return p.master.haptic_rate_hz; }));
-    k.push_back(text("master.device", {"scripted"}, [](Profile& p) -> auto& { return p.master.device; }));
-    k.push_back(num("master.position_scale", 0.01, 100, [](Profile& p) -> auto& { return p.master.position_scale; }));
-    k.push_back(vec3("master.device_rpy_deg", -360, 360, [](Profile& p) -> auto& { return p.master.device_rpy_deg; }));
-    k.push_back(boolean("master.map_orientation", [](Profile& p) -> auto& { return p.master.map_orientation; }));
-    k.push_back(num("master.force_scale", 0, 100, [](Profile& p) -> auto& { return p.master.force_scale; }));
-    k.push_back(num("master.max_force_N", 0, 50, [](Profile& p) -> auto& { return p.master.max_force_N; }));
-    k.push_back(num("master.max_force_rate_N_per_s", 0, 1e6, [](Profile& p) -> auto& { return p.master.max_force_rate_N_per_s; }));
-    k.push_back(boolean("master.phase_align", [](Profile& p) -> auto& { return p.master.phase_align; }));
-    k.push_back(num("master.phase_margin_us", 0, 10000, [](Profile& p) -> auto& { return p.master.phase_margin_us; }));
-    k.push_back(integer("master.command_divider", 1, 1000, [](Profile& p) -> auto& { return p.master.command_divider; }));
+    k.push_back(num(
+        "master.haptic_rate_hz", 100, 10000,
+        [](Profile & p) -> auto& { return p.master.haptic_rate_hz; }));
+    k.push_back(text(
+        "master.device", {"scripted"}, [](Profile & p) -> auto& { return p.master.device; }));
+    k.push_back(num(
+        "master.position_scale", 0.01, 100,
+        [](Profile & p) -> auto& { return p.master.position_scale; }));
+    k.push_back(vec3(
+        "master.device_rpy_deg", -360, 360,
+        [](Profile & p) -> auto& { return p.master.device_rpy_deg; }));
+    k.push_back(boolean(
+        "master.map_orientation", [](Profile & p) -> auto& { return p.master.map_orientation; }));
+    k.push_back(num(
+        "master.force_scale", 0, 100, [](Profile & p) -> auto& { return p.master.force_scale; }));
+    k.push_back(num(
+        "master.max_force_N", 0, 50, [](Profile & p) -> auto& { return p.master.max_force_N; }));
+    k.push_back(num(
+        "master.max_force_rate_N_per_s", 0, 1e6,
+        [](Profile & p) -> auto& { return p.master.max_force_rate_N_per_s; }));
+    k.push_back(boolean(
+        "master.phase_align", [](Profile & p) -> auto& { return p.master.phase_align; }));
+    k.push_back(num(
+        "master.phase_margin_us", 0, 10000,
+        [](Profile & p) -> auto& { return p.master.phase_margin_us; }));
+    k.push_back(integer(
+        "master.command_divider", 1, 1000,
+        [](Profile & p) -> auto& { return p.master.command_divider; }));
 
-    k.push_back(num("slave.control_rate_hz", 100, 10000, [](Profile& p) -> auto& { return p.slave.control_rate_hz; }));
-    k.push_back(num("slave.clock_offset_ms", -1e9, 1e9, [](Profile& p) -> auto& { return p.slave.clock_offset_ms; }));
+    k.push_back(num(
+        "slave.control_rate_hz", 100, 10000,
+        [](Profile & p) -> auto& { return p.slave.control_rate_hz; }));
+    k.push_back(num(
+        "slave.clock_offset_ms", -1e9, 1e9,
+        [](Profile & p) -> auto& { return p.slave.clock_offset_ms; }));
 
-    k.push_back(text("arm.model", {"sim"}, [](Profile& p) -> auto& { return p.arm.model; }));
-    k.push_back(num("arm.motion_a_s_per_mm", 0, 1, [](Profile& p) -> auto& { return p.arm.motion_a_s_per_mm; }));
-    k.push_back(num("arm.motion_b_s", 0, 60, [](Profile& p) -> auto& { return p.arm.motion_b_s; }));
-    k.push_back(num("arm.motion_noise_s", 0, 10, [](Profile& p) -> auto& { return p.arm.motion_noise_s; }));
-    k.push_back(integer("arm.seed", 0, 9.007e15, [](Profile& p) -> auto& { return p.arm.seed; }));
+    k.push_back(text(
+        "arm.model", {"sim"}, [](Profile & p) -> auto& { return p.arm.model; }));
+    k.push_back(num(
+        "arm.motion_a_s_per_mm", 0, 1,
+        [](Profile & p) -> auto& { return p.arm.motion_a_s_per_mm; }));
+    k.push_back(num(
+        "arm.motion_b_s", 0, 60, [](Profile & p) -> auto& { return p.arm.motion_b_s; }));
+    k.push_back(num(
+        "arm.motion_noise_s", 0, 10, [](Profile & p) -> auto& { return p.arm.motion_noise_s; }));
+    k.push_back(integer(
+        "arm.seed", 0, 9.007e15, [](Profile & p) -> auto& { return p.arm.seed; }));
 
-    k.push_back(text("fts.model", {"sim"}, [](Profile& p) -> auto& { return p.fts.model; }));
-    k.push_back(num("fts.rate_hz", 1, 10000, [](Profile& p) -> auto& { return p.fts.rate_hz; }));
-    k.push_back(num("fts.stiffness_N_per_m", 0, 1e7, [](Profile& p) -> auto& { return p.fts.stiffness_N_per_m; }));
-    k.push_back(num("fts.damping_Ns_per_m", 0, 1e5, [](Profile& p) -> auto& { return p.fts.damping_Ns_per_m; }));
-    k.push_back(num("fts.friction", 0, 10, [](Profile& p) -> auto& { return p.fts.friction; }));
-    k.push_back(num("fts.tip_radius_m", 0.0005, 0.2, [](Profile& p) -> auto& { return p.fts.tip_radius_m; }));
-    k.push_back(num("fts.noise_N", 0, 100, [](Profile& p) -> auto& { return p.fts.noise_N; }));
-    k.push_back(num("fts.noise_Nm", 0, 100, [](Profile& p) -> auto& { return p.fts.noise_Nm; }));
-    k.push_back(vec3("fts.bias_N", -1000, 1000, [](Profile& p) -> auto& { return p.fts.bias_N; }));
-    k.push_back(vec3("fts.bias_Nm", -100, 100, [](Profile& p) -> auto& { return p.fts.bias_Nm; }));
-    k.push_back(integer("fts.tare_samples", 0, 100000, [](Profile& p) -> auto& { return p.fts.tare_samples; }));
-    k.push_back(integer("fts.seed", 0, 9.007e15, [](Profile& p) -> auto& { return p.fts.seed; }));
+    k.push_back(text(
+        "fts.model", {"sim"}, [](Profile & p) -> auto& { return p.fts.model; }));
+    k.push_back(num(
+        "fts.rate_hz", 1, 10000, [](Profile & p) -> auto& { return p.fts.rate_hz; }));
+    k.push_back(num(
+        "fts.stiffness_N_per_m", 0, 1e7,
+        [](Profile & p) -> auto& { return p.fts.stiffness_N_per_m; }));
+    k.push_back(num(
+        "fts.damping_Ns_per_m", 0, 1e5,
+        [](Profile & p) -> auto& { return p.fts.damping_Ns_per_m; }));
+    k.push_back(num(
+        "fts.friction", 0, 10, [](Profile & p) -> auto& { return p.fts.friction; }));
+    k.push_back(num(
+        "fts.tip_radius_m", 0.0005, 0.2, [](Profile & p) -> auto& { return p.fts.tip_radius_m; }));
+    k.push_back(num(
+        "fts.noise_N", 0, 100, [](Profile & p) -> auto& { return p.fts.noise_N; }));
+    k.push_back(num(
+        "fts.noise_Nm", 0, 100, [](Profile & p) -> auto& { return p.fts.noise_Nm; }));
+    k.push_back(vec3(
+        "fts.bias_N", -1000, 1000, [](Profile & p) -> auto& { return p.fts.bias_N; }));
+    k.push_back(vec3(
+        "fts.bias_Nm", -100, 100, [](Profile & p) -> auto& { return p.fts.bias_Nm; }));
+    k.push_back(integer(
+        "fts.tare_samples", 0, 100000, [](Profile & p) -> auto& { return p.fts.tare_samples; }));
+    k.push_back(integer(
+        "fts.seed", 0, 9.007e15, [](Profile & p) -> auto& { return p.fts.seed; }));
 
-    k.push_back(integer("operator.seed", 0, 9.007e15, [](Profile& p) -> auto& { return p.op.seed; }));
-    k.push_back(num("operator.press_depth_m", 0, 0.05, [](Profile& p) -> auto& { return p.op.press_depth_m; }));
-    k.push_back(num("operator.time_scale", 0.1, 100, [](Profile& p) -> auto& { return p.op.time_scale; }));
-    k.push_back(num("operator.tremor_m", 0, 0.01, [](Profile& p) -> auto& { return p.op.tremor_m; }));
-    k.push_back(boolean("operator.repeat", [](Profile& p) -> auto& { return p.op.repeat; }));
+    k.push_back(integer(
+        "operator.seed", 0, 9.007e15, [](Profile & p) -> auto& { return p.op.seed; }));
+    k.push_back(num(
+        "operator.press_depth_m", 0, 0.05,
+        [](Profile & p) -> auto& { return p.op.press_depth_m; }));
+    k.push_back(num(
+        "operator.time_scale", 0.1, 100, [](Profile & p) -> auto& { return p.op.time_scale; }));
+    k.push_back(num(
+        "operator.tremor_m", 0, 0.01, [](Profile & p) -> auto& { return p.op.tremor_m; }));
+    k.push_back(boolean(
+        "operator.repeat", [](Profile & p) -> auto& { return p.op.repeat; }));
 
-    k.push_back(text("log.level", {"trace", "debug", "info", "warn", "error", "off"},
-                     [](Profile& p) -> auto& { return p.log.level; }));
+    k.push_back(text(
+        "log.level", {"trace", "debug", "info", "warn", "error", "off"},
+        [](Profile & p) -> auto& { return p.log.level; }));
     return k;
   }();
   return s;
@@ -247,15 +354,19 @@ Value convert(const KeyDef& def, const toml::node& node, const std::string& wher
   };
   auto checkRange = [&](double v) {
     if (!std::isfinite(v) || v < def.min || v > def.max) {
-      throw fail("= " + show(v) + " is out of range [" + show(def.min) + ", " + show(def.max) + "]");
+      throw fail("= " + show(v) + " is out of range [" + show(def.min) + ", " + show(def.max) +
+                 "]");
     }
   };
   switch (def.kind) {
     case Kind::kDouble: {
       double v = 0;
-      if (auto d = node.value_exact<double>()) v = *d;
-      else if (auto i = node.value_exact<int64_t>()) v = static_cast<double>(*i);
-      else throw fail("must be " + std::string(kindName(def.kind)));
+      if (auto d = node.value_exact<double>())
+        v = *d;
+      else if (auto i = node.value_exact<int64_t>())
+        v = static_cast<double>(*i);
+      else
+        throw fail("must be " + std::string(kindName(def.kind)));
       checkRange(v);
       return v;
     }
@@ -288,9 +399,12 @@ Value convert(const KeyDef& def, const toml::node& node, const std::string& wher
       std::array<double, 3> a{};
       for (size_t i = 0; i < 3; ++i) {
         const auto& e = *arr->get(i);
-        if (auto d = e.value_exact<double>()) a[i] = *d;
-        else if (auto n = e.value_exact<int64_t>()) a[i] = static_cast<double>(*n);
-        else throw fail("must be " + std::string(kindName(def.kind)));
+        if (auto d = e.value_exact<double>())
+          a[i] = *d;
+        else if (auto n = e.value_exact<int64_t>())
+          a[i] = static_cast<double>(*n);
+        else
+          throw fail("must be " + std::string(kindName(def.kind)));
         checkRange(a[i]);
       }
       return a;
@@ -316,11 +430,14 @@ void flatten(const toml::table& t, const std::string& prefix,
 void validate(const Profile& p, const std::string& where) {
   const double ratio = p.slave.control_rate_hz / p.fts.rate_hz;
   if (p.fts.rate_hz > p.slave.control_rate_hz || std::abs(ratio - std::round(ratio)) > 1e-9) {
-    throw ConfigError(where + ": key 'fts.rate_hz' = " + showDouble(p.fts.rate_hz) +
-                      " must divide slave.control_rate_hz = " + showDouble(p.slave.control_rate_hz));
+    throw ConfigError(
+        where + ": key 'fts.rate_hz' = " + showDouble(p.fts.rate_hz) +
+        " must divide slave.control_rate_hz = " + showDouble(p.slave.control_rate_hz));
   }
-  if (p.link.enabled && p.link.host == p.net.slave_host && p.link.master_port == p.net.slave_control_port) {
-    throw ConfigError(where + ": key 'link.master_port' equals net.slave_control_port on the same host");
+  if (p.link.enabled && p.link.host == p.net.slave_host &&
+      p.link.master_port == p.net.slave_control_port) {
+    throw ConfigError(where +
+                      ": key 'link.master_port' equals net.slave_control_port on the same host");
   }
 }
 
@@ -396,9 +513,9 @@ Profile parseProfile(const std::string& toml_text, const std::string& source,
 }
 
 Profile loadProfile(const std::string& name_or_path, const std::vector<std::string>& overrides) {
-  const bool is_path = name_or_path.find('/') != std::string::npos ||
-                       (name_or_path.size() > 5 &&
-                        name_or_path.compare(name_or_path.size() - 5, 5, ".toml") == 0);
+  const bool is_path =
+      name_or_path.find('/') != std::string::npos ||
+      (name_or_path.size() > 5 && name_or_path.compare(name_or_path.size() - 5, 5, ".toml") == 0);
   if (is_path) return parseProfile(readFile(name_or_path), name_or_path, overrides);
   if (auto text = builtinProfileText(name_or_path)) {
     return parseProfile(*text, "embedded:" + name_or_path, overrides);

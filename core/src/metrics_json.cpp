@@ -9,9 +9,12 @@ namespace tele {
 
 nlohmann::json histogramJson(const HistogramSnapshot& s, double divisor) {
   auto v = [&](double x) { return x / divisor; };
-  return nlohmann::json{{"p50", v(s.percentile(50))},   {"p90", v(s.percentile(90))},
-                        {"p99", v(s.percentile(99))},   {"p999", v(s.percentile(99.9))},
-                        {"max", v(static_cast<double>(s.max))}, {"mean", v(s.mean())},
+  return nlohmann::json{{"p50", v(s.percentile(50))},
+                        {"p90", v(s.percentile(90))},
+                        {"p99", v(s.percentile(99))},
+                        {"p999", v(s.percentile(99.9))},
+                        {"max", v(static_cast<double>(s.max))},
+                        {"mean", v(s.mean())},
                         {"count", s.count}};
 }
 

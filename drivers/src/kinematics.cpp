@@ -69,7 +69,9 @@ bool nearestInLimits(double a, double seed, double lo, double hi, double& out) n
 }
 
 // Angle wrapped to (-π, π].
-double wrapPi(double a) noexcept { return std::remainder(a, kTwoPi); }
+double wrapPi(double a) noexcept {
+  return std::remainder(a, kTwoPi);
+}
 
 }  // namespace
 

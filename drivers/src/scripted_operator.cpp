@@ -203,22 +203,14 @@ Vec3 ScriptedOperator::lastForce() const noexcept {
 
 const char* ScriptedOperator::phaseName(Phase p) noexcept {
   switch (p) {
-    case Phase::kApproach:
-      return "approach";
-    case Phase::kTouch:
-      return "touch";
-    case Phase::kPress:
-      return "press";
-    case Phase::kLift:
-      return "lift";
-    case Phase::kCarry:
-      return "carry";
-    case Phase::kPlace:
-      return "place";
-    case Phase::kRetreat:
-      return "retreat";
-    case Phase::kDone:
-      return "done";
+    case Phase::kApproach: return "approach";
+    case Phase::kTouch: return "touch";
+    case Phase::kPress: return "press";
+    case Phase::kLift: return "lift";
+    case Phase::kCarry: return "carry";
+    case Phase::kPlace: return "place";
+    case Phase::kRetreat: return "retreat";
+    case Phase::kDone: return "done";
   }
   return "unknown";
 }

@@ -82,7 +82,9 @@ SimArm::SimArm(const SimArmParams& params)
   restHere();
 }
 
-Pose SimArm::homePose() const noexcept { return kin_.forward(params_.geometry.q_home); }
+Pose SimArm::homePose() const noexcept {
+  return kin_.forward(params_.geometry.q_home);
+}
 
 double SimArm::modelDurationS(double L_mm) const noexcept {
   return params_.motion_a_s_per_mm * L_mm + params_.motion_b_s;

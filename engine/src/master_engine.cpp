@@ -112,7 +112,8 @@ struct MasterEngine::Impl {
         bump(ft_unsynced);
       }
     }
-    for (int i = 0; i < 3; ++i) force_N[static_cast<size_t>(i)].store(f[i], std::memory_order_relaxed);
+    for (int i = 0; i < 3; ++i)
+      force_N[static_cast<size_t>(i)].store(f[i], std::memory_order_relaxed);
     const double magnitude = f.norm();
     if (magnitude > peak_force_N.load(std::memory_order_relaxed)) {
       peak_force_N.store(magnitude, std::memory_order_relaxed);
@@ -274,7 +275,9 @@ struct MasterEngine::Impl {
 MasterEngine::MasterEngine(const Profile& profile, HapticDevice& device)
     : impl_(std::make_unique<Impl>(profile, device)) {}
 
-MasterEngine::~MasterEngine() { stop(); }
+MasterEngine::~MasterEngine() {
+  stop();
+}
 
 void MasterEngine::start() {
   Impl& m = *impl_;
@@ -361,7 +364,8 @@ MasterStatus MasterEngine::status() {
   s.ft_delay_ms_p99 = win.percentile(99) / 1e6;
   s.ft_samples = win.count;
   Vec3 f;
-  for (int i = 0; i < 3; ++i) f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
+  for (int i = 0; i < 3; ++i)
+    f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
   s.force_N = f.norm();
   net::ClockEstimate ce;
   if (m.clock.read(ce) && ce.valid) {
@@ -383,7 +387,8 @@ nlohmann::json MasterEngine::metrics() const {
   const bool synced = m.clock.read(ce) && ce.valid;
   const int64_t end = m.started ? nowNs() : m.t_stop_ns;
   Vec3 f;
-  for (int i = 0; i < 3; ++i) f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
+  for (int i = 0; i < 3; ++i)
+    f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
   nlohmann::json j = {
       {"side", "master"},
       {"profile", m.p.profile.name},
@@ -410,9 +415,8 @@ nlohmann::json MasterEngine::metrics() const {
         {"clock_offset_ms", synced ? nsToMs(ce.offset_ns) : 0.0},
         {"clock_samples", synced ? ce.samples : 0},
         {"clock_synced", synced}}},
-      {"rejected",
-       detail::rejectsJson(m.rejects, m.wrong_direction.load(), m.unexpected_peer.load(),
-                           m.ft_out_of_order.load())},
+      {"rejected", detail::rejectsJson(m.rejects, m.wrong_direction.load(),
+                                       m.unexpected_peer.load(), m.ft_out_of_order.load())},
       {"phase_align",
        {{"enabled", m.aligner.enabled()},
         {"corrections", m.aligner.corrections()},

@@ -21,7 +21,8 @@ PhaseAligner::PhaseAligner(int64_t period_ns, int64_t margin_ns, bool enabled)
 
 int64_t PhaseAligner::onTick(int64_t deadline_ns, bool consumed, int64_t arrival_ns) noexcept {
   if (!enabled_) return 0;
-  if (consumed && n_waits_ < kWindow) waits_[static_cast<size_t>(n_waits_++)] = deadline_ns - arrival_ns;
+  if (consumed && n_waits_ < kWindow)
+    waits_[static_cast<size_t>(n_waits_++)] = deadline_ns - arrival_ns;
   if (++ticks_ < kWindow) return 0;
   const int n = n_waits_;
   ticks_ = 0;

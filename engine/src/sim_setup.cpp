@@ -30,7 +30,8 @@ ScriptedOperatorParams scriptedOperatorParams(const Profile& p) {
   ScriptedOperatorParams o;
   o.seed = p.op.seed;
   o.position_scale = p.master.position_scale;
-  o.X_base_hand_home = ArmKinematics(simArmParams(p).geometry).forward(simArmParams(p).geometry.q_home);
+  o.X_base_hand_home =
+      ArmKinematics(simArmParams(p).geometry).forward(simArmParams(p).geometry.q_home);
   o.press_depth_m = p.op.press_depth_m;
   o.time_scale = p.op.time_scale;
   o.tremor_m = p.op.tremor_m;

@@ -34,7 +34,8 @@ struct SlaveEngine::Impl {
         fts(f),
         clock{msToNs(profile.slave.clock_offset_ms)},
         period_ns(static_cast<int64_t>(std::llround(1e9 / profile.slave.control_rate_hz))),
-        fts_divider(static_cast<uint64_t>(std::llround(profile.slave.control_rate_hz / f.rateHz()))),
+        fts_divider(
+            static_cast<uint64_t>(std::llround(profile.slave.control_rate_hz / f.rateHz()))),
         link(profile.net.link_timeout_ms) {
     if (f.rateHz() <= 0.0 || f.rateHz() > profile.slave.control_rate_hz) {
       throw ConfigError("force-torque sensor rate " + std::to_string(f.rateHz()) +
@@ -104,7 +105,8 @@ struct SlaveEngine::Impl {
       return;
     }
     std::array<uint8_t, net::kMaxDatagram> buf;
-    const size_t n = net::encode(net::Header{net::MsgType::kFtSample, ++ft_seq, clock.now()}, s, buf);
+    const size_t n =
+        net::encode(net::Header{net::MsgType::kFtSample, ++ft_seq, clock.now()}, s, buf);
     if (channel->sendTo({buf.data(), n}, to)) bump(ft_samples_sent);
   }
 
@@ -223,7 +225,9 @@ struct SlaveEngine::Impl {
 SlaveEngine::SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts)
     : impl_(std::make_unique<Impl>(profile, arm, fts)) {}
 
-SlaveEngine::~SlaveEngine() { stop(); }
+SlaveEngine::~SlaveEngine() {
+  stop();
+}
 
 void SlaveEngine::start() {
   Impl& s = *impl_;
@@ -328,11 +332,13 @@ nlohmann::json SlaveEngine::metrics() const {
       {"ft_samples_sent", s.ft_samples_sent.load()},
       {"ft_unsent_no_peer", s.ft_unsent_no_peer.load()},
       {"ft_send_failures", s.channel ? s.channel->sendFailures() : 0},
-      {"tare", {{"samples", s.tare_count},
-                {"bias_N", {s.bias.force_N[0], s.bias.force_N[1], s.bias.force_N[2]}}}},
+      {"tare",
+       {{"samples", s.tare_count},
+        {"bias_N", {s.bias.force_N[0], s.bias.force_N[1], s.bias.force_N[2]}}}},
       {"arm", {{"motions", s.arm.state().motion_id}, {"moving", s.moving.load()}}},
       {"link", {{"state", s.link.state(s.clock.now())}, {"master", masterAddress(s)}}},
-      {"rejected", detail::rejectsJson(s.rejects, s.wrong_direction.load(), 0, s.commands_out_of_order.load())},
+      {"rejected",
+       detail::rejectsJson(s.rejects, s.wrong_direction.load(), 0, s.commands_out_of_order.load())},
   };
   if (s.control) {
     j["control_wake_latency_us"] = histogramJson(s.control->wakeLatencyNs().snapshot(), 1e3);

@@ -23,7 +23,8 @@ bool ClockSync::addSample(int64_t t1, int64_t t2, int64_t t3, int64_t t4) noexce
   std::sort(s.begin(), s.begin() + filled_,
             [](const Sample& a, const Sample& b) { return a.rtt_ns < b.rtt_ns; });
   std::array<int64_t, kWindow> offsets{};
-  for (int i = 0; i < keep; ++i) offsets[static_cast<size_t>(i)] = s[static_cast<size_t>(i)].offset_ns;
+  for (int i = 0; i < keep; ++i)
+    offsets[static_cast<size_t>(i)] = s[static_cast<size_t>(i)].offset_ns;
   std::nth_element(offsets.begin(), offsets.begin() + keep / 2, offsets.begin() + keep);
   est_.valid = true;
   est_.offset_ns = offsets[static_cast<size_t>(keep / 2)];

@@ -22,14 +22,15 @@ int64_t LinkShaper::bottleneckDeparture(int64_t arrival_ns, size_t bytes) {
   if (bytes_per_ns_ <= 0.0) return arrival_ns;
   // FIFO: a datagram starts through the bottleneck when the previous one has left.
   const int64_t start = std::max(arrival_ns, free_at_ns_);
-  tokens_ = std::min(burst_bytes_,
-                     tokens_ + bytes_per_ns_ * static_cast<double>(start - tokens_at_ns_));
+  tokens_ =
+      std::min(burst_bytes_, tokens_ + bytes_per_ns_ * static_cast<double>(start - tokens_at_ns_));
   int64_t depart = start;
   if (tokens_ >= static_cast<double>(bytes)) {
     tokens_ -= static_cast<double>(bytes);
   } else {
     // Wait until the bucket holds enough tokens for this datagram.
-    depart += static_cast<int64_t>(std::ceil((static_cast<double>(bytes) - tokens_) / bytes_per_ns_));
+    depart +=
+        static_cast<int64_t>(std::ceil((static_cast<double>(bytes) - tokens_) / bytes_per_ns_));
     tokens_ = 0.0;
   }
   tokens_at_ns_ = depart;
@@ -85,15 +86,18 @@ int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& 
 }
 
 LinkRelay::LinkRelay(const LinkRelayConfig& cfg)
-    : cfg_(cfg), timer_(io_), to_slave_(cfg.to_slave, cfg.seed), to_master_(cfg.to_master, cfg.seed + 1) {
+    : cfg_(cfg),
+      timer_(io_),
+      to_slave_(cfg.to_slave, cfg.seed),
+      to_master_(cfg.to_master, cfg.seed + 1) {
   channels_.reserve(cfg_.channels.size());
   for (const auto& spec : cfg_.channels) {
     Channel ch;
     ch.spec = spec;
     ch.master_side = std::make_unique<UdpChannel>(io_, cfg_.bind_host, spec.master_side_port,
                                                   "link " + spec.name + " master side");
-    ch.slave_side = std::make_unique<UdpChannel>(io_, cfg_.bind_host, 0,
-                                                 "link " + spec.name + " slave side");
+    ch.slave_side =
+        std::make_unique<UdpChannel>(io_, cfg_.bind_host, 0, "link " + spec.name + " slave side");
     channels_.push_back(std::move(ch));
   }
   for (size_t i = 0; i < channels_.size(); ++i) {
@@ -102,17 +106,20 @@ LinkRelay::LinkRelay(const LinkRelayConfig& cfg)
           learnMaster(channels_[i], d, from, t);
           onDatagram(i, true, d, t);
         });
-    channels_[i].slave_side->startReceiving(
-        [this, i](std::span<const uint8_t> d, const PeerAddress&, int64_t t) {
-          onDatagram(i, false, d, t);
-        });
+    channels_[i].slave_side->startReceiving([this, i](std::span<const uint8_t> d,
+                                                      const PeerAddress&,
+                                                      int64_t t) { onDatagram(i, false, d, t); });
   }
   buffers_.reserve(4096);
 }
 
-LinkRelay::~LinkRelay() { stop(); }
+LinkRelay::~LinkRelay() {
+  stop();
+}
 
-uint16_t LinkRelay::masterSidePort(size_t i) const { return channels_.at(i).master_side->localPort(); }
+uint16_t LinkRelay::masterSidePort(size_t i) const {
+  return channels_.at(i).master_side->localPort();
+}
 
 void LinkRelay::learnMaster(Channel& ch, std::span<const uint8_t> d, const PeerAddress& from,
                             int64_t t_ns) {
@@ -140,14 +147,16 @@ size_t LinkRelay::takeBuffer() {
   return buffers_.size() - 1;
 }
 
-void LinkRelay::onDatagram(size_t channel, bool to_slave, std::span<const uint8_t> d, int64_t t_ns) {
+void LinkRelay::onDatagram(size_t channel, bool to_slave, std::span<const uint8_t> d,
+                           int64_t t_ns) {
   LinkShaper& shaper = to_slave ? to_slave_ : to_master_;
   std::array<int64_t, 2> release{};
   const int n = shaper.admit(t_ns, d.size(), release);
   for (int i = 0; i < n; ++i) {
     const size_t b = takeBuffer();
     buffers_[b].assign(d.begin(), d.end());
-    pending_.push(Pending{release[static_cast<size_t>(i)], order_++, channel, to_slave, b, d.size()});
+    pending_.push(
+        Pending{release[static_cast<size_t>(i)], order_++, channel, to_slave, b, d.size()});
   }
   arm();
 }
@@ -197,7 +206,9 @@ void LinkRelay::run() {
   io_.run();
 }
 
-void LinkRelay::stop() { io_.stop(); }
+void LinkRelay::stop() {
+  io_.stop();
+}
 
 nlohmann::json LinkRelay::metrics() const {
   auto dir = [&](const LinkShaper& s, const Histogram& late) {
@@ -205,8 +216,12 @@ nlohmann::json LinkRelay::metrics() const {
     const auto& p = s.params();
     return nlohmann::json{
         {"config",
-         {{"delay_ms", p.delay_ms}, {"jitter_ms", p.jitter_ms}, {"loss", p.loss},
-          {"reorder", p.reorder}, {"duplicate", p.duplicate}, {"bandwidth_mbps", p.bandwidth_mbps},
+         {{"delay_ms", p.delay_ms},
+          {"jitter_ms", p.jitter_ms},
+          {"loss", p.loss},
+          {"reorder", p.reorder},
+          {"duplicate", p.duplicate},
+          {"bandwidth_mbps", p.bandwidth_mbps},
           {"queue_kb", p.queue_kb}}},
         {"received", st.received},
         {"forwarded", st.forwarded},

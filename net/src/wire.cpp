@@ -20,14 +20,30 @@ class Writer {
  public:
   explicit Writer(uint8_t* p) : p_(p) {}
   void u8(uint8_t v) { *p_++ = v; }
-  void u16(uint16_t v) { for (int i = 0; i < 2; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i)); }
-  void u32(uint32_t v) { for (int i = 0; i < 4; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i)); }
-  void u64(uint64_t v) { for (int i = 0; i < 8; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i)); }
+  void u16(uint16_t v) {
+    for (int i = 0; i < 2; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i));
+  }
+  void u32(uint32_t v) {
+    for (int i = 0; i < 4; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i));
+  }
+  void u64(uint64_t v) {
+    for (int i = 0; i < 8; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i));
+  }
   void i64(int64_t v) { u64(static_cast<uint64_t>(v)); }
   void f64(double v) { u64(std::bit_cast<uint64_t>(v)); }
-  void vec3(const Vec3& v) { for (int i = 0; i < 3; ++i) f64(v[i]); }
-  void quat(const Quat& q) { f64(q.w()); f64(q.x()); f64(q.y()); f64(q.z()); }
-  void zeros(size_t n) { std::memset(p_, 0, n); p_ += n; }
+  void vec3(const Vec3& v) {
+    for (int i = 0; i < 3; ++i) f64(v[i]);
+  }
+  void quat(const Quat& q) {
+    f64(q.w());
+    f64(q.x());
+    f64(q.y());
+    f64(q.z());
+  }
+  void zeros(size_t n) {
+    std::memset(p_, 0, n);
+    p_ += n;
+  }
 
  private:
   uint8_t* p_;
@@ -38,20 +54,41 @@ class Reader {
  public:
   explicit Reader(const uint8_t* p) : p_(p) {}
   uint8_t u8() { return *p_++; }
-  uint16_t u16() { uint16_t v = 0; for (int i = 0; i < 2; ++i) v |= static_cast<uint16_t>(*p_++ << (8 * i)); return v; }
-  uint32_t u32() { uint32_t v = 0; for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(*p_++) << (8 * i); return v; }
-  uint64_t u64() { uint64_t v = 0; for (int i = 0; i < 8; ++i) v |= static_cast<uint64_t>(*p_++) << (8 * i); return v; }
+  uint16_t u16() {
+    uint16_t v = 0;
+    for (int i = 0; i < 2; ++i) v |= static_cast<uint16_t>(*p_++ << (8 * i));
+    return v;
+  }
+  uint32_t u32() {
+    uint32_t v = 0;
+    for (int i = 0; i < 4; ++i) v |= static_cast<uint32_t>(*p_++) << (8 * i);
+    return v;
+  }
+  uint64_t u64() {
+    uint64_t v = 0;
+    for (int i = 0; i < 8; ++i) v |= static_cast<uint64_t>(*p_++) << (8 * i);
+    return v;
+  }
   int64_t i64() { return static_cast<int64_t>(u64()); }
   double f64() { return std::bit_cast<double>(u64()); }
-  Vec3 vec3() { Vec3 v; for (int i = 0; i < 3; ++i) v[i] = f64(); return v; }
-  Quat quat() { const double w = f64(), x = f64(), y = f64(), z = f64(); return Quat(w, x, y, z); }
+  Vec3 vec3() {
+    Vec3 v;
+    for (int i = 0; i < 3; ++i) v[i] = f64();
+    return v;
+  }
+  Quat quat() {
+    const double w = f64(), x = f64(), y = f64(), z = f64();
+    return Quat(w, x, y, z);
+  }
   void skip(size_t n) { p_ += n; }
 
  private:
   const uint8_t* p_;
 };
 
-bool unitQuat(const Quat& q) { return std::abs(q.norm() - 1.0) <= kUnitQuatTolerance; }
+bool unitQuat(const Quat& q) {
+  return std::abs(q.norm() - 1.0) <= kUnitQuatTolerance;
+}
 
 DecodeError checkPose(const Pose& X) {
   if (!X.p.allFinite() || !X.q.coeffs().allFinite()) return DecodeError::kNonFinite;
@@ -204,7 +241,8 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
     case MsgType::kHeartbeat: {
       HeartbeatMsg hb;
       const uint8_t role = r.u8();
-      if (role != static_cast<uint8_t>(Role::kMaster) && role != static_cast<uint8_t>(Role::kSlave)) {
+      if (role != static_cast<uint8_t>(Role::kMaster) &&
+          role != static_cast<uint8_t>(Role::kSlave)) {
         return DecodeError::kOutOfRange;
       }
       hb.role = static_cast<Role>(role);
@@ -235,8 +273,7 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       out.payload = p;
       return DecodeError::kOk;
     }
-    default:
-      return DecodeError::kUnsupportedType;
+    default: return DecodeError::kUnsupportedType;
   }
 }
 

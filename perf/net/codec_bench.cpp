@@ -49,10 +49,18 @@ void decodeBench(benchmark::State& state, const Payload& p) {
   }
 }
 
-void BM_EncodeFtSample(benchmark::State& s) { encodeBench(s, ftSample()); }
-void BM_DecodeFtSample(benchmark::State& s) { decodeBench(s, ftSample()); }
-void BM_EncodeCommand(benchmark::State& s) { encodeBench(s, command()); }
-void BM_DecodeCommand(benchmark::State& s) { decodeBench(s, command()); }
+void BM_EncodeFtSample(benchmark::State& s) {
+  encodeBench(s, ftSample());
+}
+void BM_DecodeFtSample(benchmark::State& s) {
+  decodeBench(s, ftSample());
+}
+void BM_EncodeCommand(benchmark::State& s) {
+  encodeBench(s, command());
+}
+void BM_DecodeCommand(benchmark::State& s) {
+  decodeBench(s, command());
+}
 
 void BM_RejectForeign(benchmark::State& state) {
   std::array<uint8_t, 512> junk{};

@@ -21,7 +21,9 @@ std::string errorOf(const std::string& text, const std::vector<std::string>& set
   return "";
 }
 
-bool contains(const std::string& s, const std::string& part) { return s.find(part) != std::string::npos; }
+bool contains(const std::string& s, const std::string& part) {
+  return s.find(part) != std::string::npos;
+}
 
 }  // namespace
 
@@ -54,17 +56,19 @@ delay_ms = 10
 loss = 0.1
 [link.to_master]
 delay_ms = 30
-)", "t.toml");
+)",
+                                 "t.toml");
   CHECK(p.link.to_slave.delay_ms == 10.0);
   CHECK(p.link.to_master.delay_ms == 30.0);
   CHECK(p.link.to_master.loss == 0.1);
 }
 
 TEST_CASE("--set overrides apply in order and are typed by the schema") {
-  const Profile p = loadProfile("default", {"link.delay_ms=20", "link.jitter_ms=0", "link.loss=0.25",
-                                            "link.bandwidth_mbps=12.5", "log.level=debug",
-                                            "master.phase_align=false", "realtime.haptic_cpus=\"0-1\"",
-                                            "fts.bias_N=[0.1, 0.2, 0.3]", "link.delay_ms=21"});
+  const Profile p =
+      loadProfile("default", {"link.delay_ms=20", "link.jitter_ms=0", "link.loss=0.25",
+                              "link.bandwidth_mbps=12.5", "log.level=debug",
+                              "master.phase_align=false", "realtime.haptic_cpus=\"0-1\"",
+                              "fts.bias_N=[0.1, 0.2, 0.3]", "link.delay_ms=21"});
   CHECK(p.link.to_slave.delay_ms == 21.0);
   CHECK(p.link.to_master.delay_ms == 21.0);
   CHECK(p.link.to_slave.jitter_ms == 0.0);
@@ -84,7 +88,8 @@ TEST_CASE("each kind of configuration error names the key and the file") {
     CHECK(contains(errorOf("[nosuch]\nx = 1\n"), "unknown key 'nosuch.x'"));
   }
   SUBCASE("wrong type") {
-    CHECK(contains(errorOf("[link]\ndelay_ms = \"five\"\n"), "key 'link.delay_ms' must be a number"));
+    CHECK(
+        contains(errorOf("[link]\ndelay_ms = \"five\"\n"), "key 'link.delay_ms' must be a number"));
     CHECK(contains(errorOf("[link]\nenabled = 1\n"), "key 'link.enabled' must be true or false"));
     CHECK(contains(errorOf("[net]\nslave_control_port = 1.5\n"), "must be an integer"));
     CHECK(contains(errorOf("[fts]\nbias_N = [1, 2]\n"), "array of three numbers"));
@@ -120,9 +125,7 @@ TEST_CASE("each kind of configuration error names the key and the file") {
 
 TEST_CASE("profiles load from a path, and a missing one is a clear error") {
   const std::string path = "test_profile_tmp.toml";
-  {
-    std::ofstream(path) << "[profile]\nname = \"mine\"\n[link]\ndelay_ms = 42\n";
-  }
+  { std::ofstream(path) << "[profile]\nname = \"mine\"\n[link]\ndelay_ms = 42\n"; }
   const Profile p = loadProfile("./" + path);
   CHECK(p.profile.name == "mine");
   CHECK(p.link.to_master.delay_ms == 42.0);

@@ -39,7 +39,9 @@ ForceMappingParams plainParams() {
   return p;
 }
 
-bool near(const Vec3& a, const Vec3& b, double tol = kTol) { return (a - b).norm() <= tol; }
+bool near(const Vec3& a, const Vec3& b, double tol = kTol) {
+  return (a - b).norm() <= tol;
+}
 
 }  // namespace
 
@@ -68,8 +70,7 @@ TEST_CASE("force mapping: the force is scaled and the torque dropped") {
   ForceMappingParams p = plainParams();
   p.force_scale = 0.25;
   ForceMapping fm(p);
-  CHECK(near(fm.map(wrench(Vec3::Zero(), Vec3(5, -3, 2)), Quat::Identity(), 0.001),
-             Vec3::Zero()));
+  CHECK(near(fm.map(wrench(Vec3::Zero(), Vec3(5, -3, 2)), Quat::Identity(), 0.001), Vec3::Zero()));
   CHECK(near(fm.map(wrench(Vec3(4, 0, -8), Vec3(5, -3, 2)), Quat::Identity(), 0.001),
              Vec3(1, 0, -2)));
 }
@@ -167,8 +168,7 @@ TEST_CASE("force mapping: non-finite input gives zero") {
   const Quat bad(kNaN, 0, 0, 0);
   CHECK(near(fm.map(wrench(Vec3(1, 0, 0)), bad, 0.001), Vec3::Zero()));
   // A large but finite spike is clamped, not zeroed.
-  CHECK(fm.map(wrench(Vec3(1e6, 0, 0)), Quat::Identity(), 0.001).norm() ==
-        doctest::Approx(3.3));
+  CHECK(fm.map(wrench(Vec3(1e6, 0, 0)), Quat::Identity(), 0.001).norm() == doctest::Approx(3.3));
 }
 
 TEST_CASE("force mapping: non-finite input ramps an active force down, never to NaN") {

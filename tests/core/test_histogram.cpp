@@ -17,8 +17,8 @@ using tele::HistogramSnapshot;
 
 constexpr int64_t kLimit = (int64_t{1} << (Histogram::kMaxExponent + 1)) - 1;
 constexpr double kMaxRelError = 0.004;
-constexpr double kPercentiles[] = {0.0, 0.1, 1.0, 10.0, 25.0, 50.0, 75.0, 90.0,
-                                   99.0, 99.9, 99.99, 100.0};
+constexpr double kPercentiles[] = {0.0,  0.1,  1.0,  10.0, 25.0,  50.0,
+                                   75.0, 90.0, 99.0, 99.9, 99.99, 100.0};
 
 // Nearest-rank percentile of sorted data, the definition HistogramSnapshot::percentile uses.
 double exactPercentile(const std::vector<int64_t>& sorted, double q) {

@@ -27,7 +27,9 @@ Pose pose(const Vec3& p, const Quat& q = Quat::Identity()) {
   return x;
 }
 
-Pose home() { return pose(Vec3(0.45, -0.10, 0.30), axisAngle(kPi, Vec3::UnitX())); }
+Pose home() {
+  return pose(Vec3(0.45, -0.10, 0.30), axisAngle(kPi, Vec3::UnitX()));
+}
 
 bool samePosition(const Vec3& a, const Vec3& b, double tol = kTol) {
   return (a - b).norm() <= tol;
@@ -156,8 +158,8 @@ TEST_CASE("teleop: a rotated device frame maps position and orientation into the
     p2.map_orientation = false;
     TeleopMapping fixed(p2, home());
     fixed.update(s0, 0);
-    const Pose t = fixed.update(pose(s0.p + Vec3(0.01, 0, 0), axisAngle(1.0, Vec3::UnitX()) * q0),
-                                0);
+    const Pose t =
+        fixed.update(pose(s0.p + Vec3(0.01, 0, 0), axisAngle(1.0, Vec3::UnitX()) * q0), 0);
     CHECK(sameOrientation(t.q, home().q));
     CHECK(samePosition(t.p, home().p + Vec3(0, 0.02, 0)));
   }

@@ -25,8 +25,12 @@ void* operator new(std::size_t n) {
   if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
   throw std::bad_alloc();
 }
-void operator delete(void* p) noexcept { std::free(p); }
-void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete(void* p) noexcept {
+  std::free(p);
+}
+void operator delete(void* p, std::size_t) noexcept {
+  std::free(p);
+}
 
 namespace {
 
@@ -48,8 +52,12 @@ JointVector randomJoints(std::mt19937_64& rng, const ArmGeometry& g, double marg
   return q;
 }
 
-double positionError(const Pose& a, const Pose& b) { return (a.p - b.p).norm(); }
-double angleError(const Pose& a, const Pose& b) { return a.q.angularDistance(b.q); }
+double positionError(const Pose& a, const Pose& b) {
+  return (a.p - b.p).norm();
+}
+double angleError(const Pose& a, const Pose& b) {
+  return a.q.angularDistance(b.q);
+}
 
 }  // namespace
 

@@ -31,7 +31,9 @@ ScriptedOperatorParams paramsAt(const Pose& home, uint64_t seed = 1) {
   return p;
 }
 
-Pose homePose() { return tele::SimArm(tele::SimArmParams{}).homePose(); }
+Pose homePose() {
+  return tele::SimArm(tele::SimArmParams{}).homePose();
+}
 
 }  // namespace
 
@@ -120,18 +122,13 @@ TEST_CASE("scripted operator: touch, press and place heights") {
   for (double t = 0.0; t < op.cycleDurationS(); t += 0.005) {
     const Vec3 x = op.scriptedHandPose(t).p;
     switch (op.phaseAt(t)) {
-      case Phase::kPress:
-        min_press = std::min(min_press, x.z());
-        break;
-      case Phase::kTouch:
-        min_touch = std::min(min_touch, x.z());
-        break;
+      case Phase::kPress: min_press = std::min(min_press, x.z()); break;
+      case Phase::kTouch: min_touch = std::min(min_touch, x.z()); break;
       case Phase::kPlace:
         if (x.z() < min_place) at_place = x;
         min_place = std::min(min_place, x.z());
         break;
-      default:
-        min_other = std::min(min_other, x.z());
+      default: min_other = std::min(min_other, x.z());
     }
   }
   // Touch: the tip sphere reaches the table. Press: press_depth_m below it (into the table).

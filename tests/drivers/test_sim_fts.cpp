@@ -49,7 +49,9 @@ tele::SimFtsParams noiseless() {
   return p;
 }
 
-Vec3 toBase(const ArmState& s, const Vec3& v_sensor) { return s.X_base_sensor.q * v_sensor; }
+Vec3 toBase(const ArmState& s, const Vec3& v_sensor) {
+  return s.X_base_sensor.q * v_sensor;
+}
 
 }  // namespace
 

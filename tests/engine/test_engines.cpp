@@ -36,7 +36,8 @@ bool waitFor(P pred, double timeout_s) {
 
 // Master and slave in this process, joined directly over loopback.
 struct Session {
-  explicit Session(const Profile& p) : profile(p), slave_dev(p), slave(p, slave_dev.arm, slave_dev.fts) {
+  explicit Session(const Profile& p)
+      : profile(p), slave_dev(p), slave(p, slave_dev.arm, slave_dev.fts) {
     slave.start();
     profile.net.slave_control_port = slave.controlPort();
     master_dev = std::make_unique<SimMasterDevices>(profile);
@@ -127,13 +128,14 @@ TEST_CASE("hostile datagrams are counted and never move the arm") {
   for (int i = 0; i < 5000; ++i) {
     std::vector<uint8_t> d(buf.begin(), buf.begin() + static_cast<long>(n));
     switch (i % 5) {
-      case 0: d.assign(rng() % 2000, static_cast<uint8_t>(rng())); break;   // foreign
-      case 1: d.resize(rng() % n); break;                                   // truncated
-      case 2: d[rng() % 8] ^= 0xFF; break;                                  // corrupted header
-      case 3: std::fill(d.begin() + 24, d.begin() + 32, 0xFF); break;        // NaN position
-      default: {                                                            // 100 m away
+      case 0: d.assign(rng() % 2000, static_cast<uint8_t>(rng())); break;  // foreign
+      case 1: d.resize(rng() % n); break;                                  // truncated
+      case 2: d[rng() % 8] ^= 0xFF; break;                                 // corrupted header
+      case 3: std::fill(d.begin() + 24, d.begin() + 32, 0xFF); break;      // NaN position
+      default: {                                                           // 100 m away
         const uint64_t bits = std::bit_cast<uint64_t>(100.0);
-        for (int k = 0; k < 8; ++k) d[24 + static_cast<size_t>(k)] = static_cast<uint8_t>(bits >> (8 * k));
+        for (int k = 0; k < 8; ++k)
+          d[24 + static_cast<size_t>(k)] = static_cast<uint8_t>(bits >> (8 * k));
         break;
       }
     }

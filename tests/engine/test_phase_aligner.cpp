@@ -62,6 +62,7 @@ TEST_CASE("disabled, or fed by a sparse stream, it never shifts") {
   CHECK(simulate(off, 500'000, 2000, 0.0, 3) == doctest::Approx(500'000));
   CHECK(off.corrections() == 0);
   PhaseAligner sparse(kPeriod, 100'000, true);
-  for (int i = 0; i < 5000; ++i) CHECK(sparse.onTick(i * kPeriod, i % 2 == 0, i * kPeriod - 300'000) == 0);
+  for (int i = 0; i < 5000; ++i)
+    CHECK(sparse.onTick(i * kPeriod, i % 2 == 0, i * kPeriod - 300'000) == 0);
   CHECK(sparse.corrections() == 0);
 }

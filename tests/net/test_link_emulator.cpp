@@ -185,7 +185,9 @@ TEST_CASE("the relay forwards both ways over loopback with the configured delay"
   });
   // Bounded: io.run returns when all 50 came back or the guard timer fires.
   asio::steady_timer guard(io, std::chrono::seconds(10));
-  guard.async_wait([&](asio::error_code ec) { if (!ec) io.stop(); });
+  guard.async_wait([&](asio::error_code ec) {
+    if (!ec) io.stop();
+  });
   io.run();
   sender.join();
   relay.stop();
@@ -223,8 +225,10 @@ TEST_CASE("foreign senders cannot divert the way back to the master") {
     ++at_slave;
     slave.sendTo(d, from);  // every datagram answered
   });
-  master.startReceiving([&](std::span<const uint8_t>, const PeerAddress&, int64_t) { ++at_master; });
-  intruder.startReceiving([&](std::span<const uint8_t>, const PeerAddress&, int64_t) { ++at_intruder; });
+  master.startReceiving(
+      [&](std::span<const uint8_t>, const PeerAddress&, int64_t) { ++at_master; });
+  intruder.startReceiving(
+      [&](std::span<const uint8_t>, const PeerAddress&, int64_t) { ++at_intruder; });
   // The master speaks first, then the intruder floods with foreign and forged-looking datagrams.
   const uint8_t hello[6] = {'T', 'E', 'L', 'E', kProtocolVersion, 0};
   master.sendTo(hello, link_addr);

@@ -81,7 +81,8 @@ TEST_CASE("every message type round-trips exactly") {
 }
 
 TEST_CASE("the encoding is little-endian with the documented header layout") {
-  const auto b = encoded(ClockPingMsg{0x11223344u, 0x0102030405060708LL}, 0xA1B2C3D4u, 0x0807060504030201LL);
+  const auto b =
+      encoded(ClockPingMsg{0x11223344u, 0x0102030405060708LL}, 0xA1B2C3D4u, 0x0807060504030201LL);
   CHECK(b[0] == 'T');
   CHECK(b[1] == 'E');
   CHECK(b[2] == 'L');
@@ -105,9 +106,12 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
   const auto good = encoded(sampleCommand());
   SUBCASE("truncated") {
     CHECK(decodeBytes({}) == DecodeError::kTruncated);
-    CHECK(decodeBytes(std::vector<uint8_t>(good.begin(), good.begin() + 10)) == DecodeError::kTruncated);
+    CHECK(decodeBytes(std::vector<uint8_t>(good.begin(), good.begin() + 10)) ==
+          DecodeError::kTruncated);
   }
-  SUBCASE("oversized") { CHECK(decodeBytes(std::vector<uint8_t>(kMaxDatagram + 1)) == DecodeError::kOversized); }
+  SUBCASE("oversized") {
+    CHECK(decodeBytes(std::vector<uint8_t>(kMaxDatagram + 1)) == DecodeError::kOversized);
+  }
   SUBCASE("foreign") {
     auto b = good;
     b[0] = 'X';
@@ -178,9 +182,9 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
 
 TEST_CASE("random and mutated input never reads out of bounds and is always classified") {
   std::mt19937_64 rng(1234);
-  const std::vector<std::vector<uint8_t>> seeds = {
-      encoded(sampleCommand()), encoded(sampleFt()),
-      encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}), encoded(ClockPongMsg{1, 2, 3, 4})};
+  const std::vector<std::vector<uint8_t>> seeds = {encoded(sampleCommand()), encoded(sampleFt()),
+                                                   encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
+                                                   encoded(ClockPongMsg{1, 2, 3, 4})};
   RejectCounters counts;
   for (int i = 0; i < 200000; ++i) {
     std::vector<uint8_t> b = seeds[static_cast<size_t>(i) % seeds.size()];
@@ -189,7 +193,9 @@ TEST_CASE("random and mutated input never reads out of bounds and is always clas
     const int mutations = 1 + static_cast<int>(rng() % 4);
     for (int k = 0; k < mutations; ++k) {
       switch (rng() % 3) {
-        case 0: if (!b.empty()) b[rng() % b.size()] ^= static_cast<uint8_t>(1u << (rng() % 8)); break;
+        case 0:
+          if (!b.empty()) b[rng() % b.size()] ^= static_cast<uint8_t>(1u << (rng() % 8));
+          break;
         case 1: b.resize(rng() % (b.size() + 1)); break;
         default: b.push_back(static_cast<uint8_t>(rng())); break;
       }
@@ -201,7 +207,7 @@ TEST_CASE("random and mutated input never reads out of bounds and is always clas
     REQUIRE(static_cast<size_t>(e) < kDecodeErrorCount);
     counts.count(e);
   }
-  CHECK(counts.total() > 100000);  // most mutations are caught
+  CHECK(counts.total() > 100000);           // most mutations are caught
   CHECK(counts.get(DecodeError::kOk) > 0);  // some flips land in free payload bits
 }
 

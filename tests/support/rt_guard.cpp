@@ -58,7 +58,9 @@ inline void note(Kind k) noexcept {
   }
 }
 
-inline bool powerOfTwo(size_t v) noexcept { return v != 0 && (v & (v - 1)) == 0; }
+inline bool powerOfTwo(size_t v) noexcept {
+  return v != 0 && (v & (v - 1)) == 0;
+}
 
 // The next definition of a libc function, resolved on first use; aborts (no message: nothing
 // may print here) if it cannot be found, which would mean a libc this guard does not know.
@@ -71,8 +73,8 @@ class NextFn {
   Fn get() noexcept {
     Fn f = fn_.load(std::memory_order_acquire);
     if (f == nullptr) [[unlikely]] {
-      void* sym = version_ != nullptr ? dlvsym(RTLD_NEXT, name_, version_)
-                                      : dlsym(RTLD_NEXT, name_);
+      void* sym =
+          version_ != nullptr ? dlvsym(RTLD_NEXT, name_, version_) : dlsym(RTLD_NEXT, name_);
       if (sym == nullptr) std::abort();
       std::memcpy(&f, &sym, sizeof(f));
       fn_.store(f, std::memory_order_release);
@@ -136,7 +138,8 @@ constinit NextFn<SemTimedFn> g_sem_timedwait{"sem_timedwait", nullptr};
 extern "C" {
 
 void* malloc(size_t size) noexcept {
-  if (t_probing) [[unlikely]] g_probe_hits.fetch_add(1, std::memory_order_relaxed);
+  if (t_probing) [[unlikely]]
+    g_probe_hits.fetch_add(1, std::memory_order_relaxed);
   note(kAlloc);
   return __libc_malloc(size);
 }
@@ -338,9 +341,13 @@ const char* rtGuardStatus() noexcept {
 
 namespace tele::test {
 
-RtGuardCounts rtGuardCounts() noexcept { return {}; }
+RtGuardCounts rtGuardCounts() noexcept {
+  return {};
+}
 void rtGuardReset() noexcept {}
-bool rtGuardActive() noexcept { return false; }
+bool rtGuardActive() noexcept {
+  return false;
+}
 const char* rtGuardStatus() noexcept {
   return "rt_guard: compiled out (AddressSanitizer/ThreadSanitizer intercept malloc and the "
          "pthread calls themselves); real-time violation checks are skipped";

@@ -180,11 +180,10 @@ TEST_CASE("periodic thread: a tick that overruns misses deadlines, and they are 
 
 TEST_CASE("periodic thread: the tick runs inside a real-time section") {
   std::atomic<int> inside{-1};
-  PeriodicThread loop(plainConfig("test-section"), tele::kNsPerMs,
-                      [&](const TickInfo&) noexcept {
-                        inside.store(tele::inRealtimeSection() ? 1 : 0);
-                        return int64_t{0};
-                      });
+  PeriodicThread loop(plainConfig("test-section"), tele::kNsPerMs, [&](const TickInfo&) noexcept {
+    inside.store(tele::inRealtimeSection() ? 1 : 0);
+    return int64_t{0};
+  });
   CHECK_FALSE(tele::inRealtimeSection());
   loop.start();
   REQUIRE(waitFor([&] { return loop.ticks() >= 1; }));
@@ -196,8 +195,12 @@ TEST_CASE("periodic thread: the tick runs inside a real-time section") {
 TEST_CASE("periodic thread: enforce=true with an impossible request throws from start()") {
   RealtimeConfig cfg = plainConfig("test-enforce");
   cfg.enforce = true;
-  SUBCASE("affinity to a CPU that does not exist") { cfg.cpus = {CPU_SETSIZE - 1}; }
-  SUBCASE("SCHED_FIFO priority out of range (refused even for root)") { cfg.priority = 100; }
+  SUBCASE("affinity to a CPU that does not exist") {
+    cfg.cpus = {CPU_SETSIZE - 1};
+  }
+  SUBCASE("SCHED_FIFO priority out of range (refused even for root)") {
+    cfg.priority = 100;
+  }
 
   std::atomic<uint64_t> ticks{0};
   PeriodicThread loop(cfg, tele::kNsPerMs, [&](const TickInfo&) noexcept {
@@ -248,11 +251,11 @@ TEST_CASE("parseCpuList") {
   CHECK(parseCpuList(std::to_string(CPU_SETSIZE - 1), "cpus") == V{CPU_SETSIZE - 1});
 
   const std::string too_big = std::to_string(CPU_SETSIZE);
-  for (const std::string& bad : {std::string("a"), std::string("-1"), std::string("1-"),
-                                 std::string("-"), std::string("3-1"), std::string("0,,1"),
-                                 std::string(",1"), std::string("1-2-3"), std::string("1 2"),
-                                 std::string("1x"), std::string("0-a"), std::string("1.5"),
-                                 std::string("99999999999"), too_big, "0-" + too_big}) {
+  for (const std::string& bad :
+       {std::string("a"), std::string("-1"), std::string("1-"), std::string("-"),
+        std::string("3-1"), std::string("0,,1"), std::string(",1"), std::string("1-2-3"),
+        std::string("1 2"), std::string("1x"), std::string("0-a"), std::string("1.5"),
+        std::string("99999999999"), too_big, "0-" + too_big}) {
     CAPTURE(bad);
     CHECK_THROWS_AS(parseCpuList(bad, "cpus"), tele::ConfigError);
   }

@@ -30,7 +30,9 @@ using tele::test::rtGuardReset;
 using tele::test::RtSection;
 
 // Keeps the compiler from eliding an allocation whose result is unused.
-inline void escape(void* p) { asm volatile("" : : "g"(p) : "memory"); }
+inline void escape(void* p) {
+  asm volatile("" : : "g"(p) : "memory");
+}
 
 template <typename Pred>
 bool waitFor(Pred done, int64_t timeout_ns = 120 * tele::kNsPerS) {
@@ -128,12 +130,12 @@ TEST_CASE("rt guard: allocations inside a section are caught, outside ignored" *
       blocks[2] = std::aligned_alloc(64, 128);
       if (posix_memalign(&blocks[3], 64, 128) != 0) blocks[3] = nullptr;
       blocks[4] = memalign(64, 128);
-      blocks[5] = ::operator new(256, std::align_val_t{128});
+      blocks[5] = ::operator new (256, std::align_val_t{128});
       for (void* b : blocks) escape(b);
     }
     CHECK(rtGuardCounts().alloc >= 6);
     for (int i = 0; i < 5; ++i) std::free(blocks[i]);
-    ::operator delete(blocks[5], std::align_val_t{128});
+    ::operator delete (blocks[5], std::align_val_t{128});
     CHECK(rtGuardCounts().dealloc == 0);
   }
 

@@ -73,7 +73,7 @@ TEST_CASE("rt log: records are drained in order, formatted with their arguments 
 
   drain.drainOnce();
   const std::vector<std::string> expected = {
-      "info|no arguments", "info|one 1",           "warning|two 2 3.5",
+      "info|no arguments",    "info|one 1",         "warning|two 2 3.5",
       "info|three -1 0.25 7", "error|four 1 2 3 4",
   };
   CHECK(captured.lines() == expected);

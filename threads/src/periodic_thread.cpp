@@ -9,7 +9,9 @@ namespace tele {
 PeriodicThread::PeriodicThread(RealtimeConfig cfg, int64_t period_ns, Tick tick)
     : cfg_(std::move(cfg)), period_ns_(period_ns), tick_(std::move(tick)) {}
 
-PeriodicThread::~PeriodicThread() { stop(); }
+PeriodicThread::~PeriodicThread() {
+  stop();
+}
 
 void PeriodicThread::start() {
   if (thread_.joinable()) return;

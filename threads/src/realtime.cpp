@@ -18,8 +18,12 @@ namespace {
 thread_local bool t_in_realtime_section = false;
 }
 
-bool inRealtimeSection() noexcept { return t_in_realtime_section; }
-void setRealtimeSection(bool on) noexcept { t_in_realtime_section = on; }
+bool inRealtimeSection() noexcept {
+  return t_in_realtime_section;
+}
+void setRealtimeSection(bool on) noexcept {
+  t_in_realtime_section = on;
+}
 
 RealtimeOutcome applyRealtime(const RealtimeConfig& cfg) {
   RealtimeOutcome out;
@@ -85,7 +89,8 @@ std::vector<int> parseCpuList(const std::string& text, const std::string& what) 
   std::string item;
   const int ncpu = CPU_SETSIZE;
   auto bad = [&] {
-    return ConfigError(what + ": bad CPU list '" + text + "' (expected e.g. \"0\", \"0,1\", \"0-3\")");
+    return ConfigError(what + ": bad CPU list '" + text +
+                       "' (expected e.g. \"0\", \"0,1\", \"0-3\")");
   };
   while (std::getline(ss, item, ',')) {
     int a = -1;

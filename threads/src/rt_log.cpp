@@ -6,7 +6,9 @@
 
 namespace tele {
 
-RtLogDrain::~RtLogDrain() { stop(); }
+RtLogDrain::~RtLogDrain() {
+  stop();
+}
 
 void RtLogDrain::start() {
   if (thread_.joinable()) return;

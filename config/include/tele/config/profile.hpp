@@ -37,9 +37,9 @@ inline net::LinkDirectionParams defaultLinkDirection() {
 }
 
 struct LinkConfig {
-  bool enabled = true;            // false: the master talks to the slave directly
-  std::string host = "127.0.0.1"; // where tele-link listens
-  uint16_t master_port = 47020;   // master-facing port of the control channel
+  bool enabled = true;             // false: the master talks to the slave directly
+  std::string host = "127.0.0.1";  // where tele-link listens
+  uint16_t master_port = 47020;    // master-facing port of the control channel
   uint64_t seed = 1;
   // Resolved per direction from the [link] keys and their [link.to_slave] / [link.to_master]
   // overrides.
@@ -58,13 +58,13 @@ struct NetConfig {
 };
 
 struct RealtimeSettings {
-  bool enforce = false;      // a refused priority, affinity or mlockall is fatal
+  bool enforce = false;  // a refused priority, affinity or mlockall is fatal
   bool lock_memory = true;
-  int haptic_priority = 80;  // master haptic loop, SCHED_FIFO
-  int control_priority = 80; // slave control loop
-  int receive_priority = 60; // network-receive threads
-  int link_priority = 70;    // tele-link relay thread
-  std::vector<int> haptic_cpus;   // empty: any CPU
+  int haptic_priority = 80;      // master haptic loop, SCHED_FIFO
+  int control_priority = 80;     // slave control loop
+  int receive_priority = 60;     // network-receive threads
+  int link_priority = 70;        // tele-link relay thread
+  std::vector<int> haptic_cpus;  // empty: any CPU
   std::vector<int> control_cpus;
 };
 
@@ -77,9 +77,9 @@ struct MasterConfig {
   double force_scale = 0.25;
   double max_force_N = 3.3;
   double max_force_rate_N_per_s = 2000.0;
-  bool phase_align = true;        // align the haptic tick to the FT stream's arrival phase
-  double phase_margin_us = 100.0; // tick this long after the typical arrival
-  int command_divider = 1;        // send a command every N haptic ticks
+  bool phase_align = true;         // align the haptic tick to the FT stream's arrival phase
+  double phase_margin_us = 100.0;  // tick this long after the typical arrival
+  int command_divider = 1;         // send a command every N haptic ticks
 };
 
 struct SlaveConfig {
@@ -137,7 +137,8 @@ struct Profile {
 
 // Loads a profile by name (compiled in) or path (contains '/' or ends in .toml), then applies
 // `overrides` ("section.key=value"). Throws tele::ConfigError.
-Profile loadProfile(const std::string& name_or_path, const std::vector<std::string>& overrides = {});
+Profile loadProfile(const std::string& name_or_path,
+                    const std::vector<std::string>& overrides = {});
 
 // Parses profile text; `source` names it in errors.
 Profile parseProfile(const std::string& toml_text, const std::string& source,

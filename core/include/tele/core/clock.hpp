@@ -29,10 +29,20 @@ inline constexpr timespec toTimespec(int64_t t_ns) noexcept {
   return timespec{static_cast<time_t>(t_ns / kNsPerS), static_cast<long>(t_ns % kNsPerS)};
 }
 
-inline constexpr double nsToMs(int64_t ns) noexcept { return static_cast<double>(ns) / 1e6; }
-inline constexpr double nsToUs(int64_t ns) noexcept { return static_cast<double>(ns) / 1e3; }
-inline constexpr double nsToS(int64_t ns) noexcept { return static_cast<double>(ns) / 1e9; }
-inline constexpr int64_t msToNs(double ms) noexcept { return static_cast<int64_t>(ms * 1e6); }
-inline constexpr int64_t sToNs(double s) noexcept { return static_cast<int64_t>(s * 1e9); }
+inline constexpr double nsToMs(int64_t ns) noexcept {
+  return static_cast<double>(ns) / 1e6;
+}
+inline constexpr double nsToUs(int64_t ns) noexcept {
+  return static_cast<double>(ns) / 1e3;
+}
+inline constexpr double nsToS(int64_t ns) noexcept {
+  return static_cast<double>(ns) / 1e9;
+}
+inline constexpr int64_t msToNs(double ms) noexcept {
+  return static_cast<int64_t>(ms * 1e6);
+}
+inline constexpr int64_t sToNs(double s) noexcept {
+  return static_cast<int64_t>(s * 1e9);
+}
 
 }  // namespace tele

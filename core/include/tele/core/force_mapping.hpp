@@ -16,10 +16,10 @@
 namespace tele {
 
 struct ForceMappingParams {
-  double force_scale = 0.25;                // device N per sensor N
-  double max_force_N = 3.3;                 // Touch-class stylus continuous maximum
-  double max_force_rate_N_per_s = 2000.0;   // 0: unlimited
-  Quat R_base_device = Quat::Identity();    // device frame in the base frame (as for motion)
+  double force_scale = 0.25;               // device N per sensor N
+  double max_force_N = 3.3;                // Touch-class stylus continuous maximum
+  double max_force_rate_N_per_s = 2000.0;  // 0: unlimited
+  Quat R_base_device = Quat::Identity();   // device frame in the base frame (as for motion)
 };
 
 class ForceMapping {

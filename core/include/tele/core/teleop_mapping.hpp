@@ -16,9 +16,9 @@
 namespace tele {
 
 struct TeleopParams {
-  double position_scale = 1.0;              // m of hand motion per m of stylus motion
-  Quat R_base_device = Quat::Identity();    // device frame expressed in the robot base frame
-  bool map_orientation = true;              // false: the hand keeps its anchored orientation
+  double position_scale = 1.0;            // m of hand motion per m of stylus motion
+  Quat R_base_device = Quat::Identity();  // device frame expressed in the robot base frame
+  bool map_orientation = true;            // false: the hand keeps its anchored orientation
 };
 
 class TeleopMapping {

@@ -23,7 +23,8 @@ struct ArmGeometry {
   JointVector q_min = (JointVector() << -2.9, -1.9, -2.6, -3.0, -2.0, -3.0).finished();
   JointVector q_max = (JointVector() << 2.9, 1.9, 2.6, 3.0, 2.0, 3.0).finished();
   // Home: hand 15 cm above the table, 44 cm in front of the base, pointing straight down.
-  JointVector q_home = (JointVector() << 0.0, 0.9, 1.5, 0.0, 3.14159265358979323846 - 2.4, 0.0).finished();
+  JointVector q_home =
+      (JointVector() << 0.0, 0.9, 1.5, 0.0, 3.14159265358979323846 - 2.4, 0.0).finished();
 };
 
 class ArmKinematics {

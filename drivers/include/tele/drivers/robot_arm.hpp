@@ -35,7 +35,8 @@ class RobotArm {
   virtual void close() {}
   // Sets a new hand target (base frame). Real-time safe; never moves the arm on kUnreachable or
   // kInvalid.
-  virtual CommandResult commandHandPose(const Pose& X_base_hand_target, int64_t now_ns) noexcept = 0;
+  virtual CommandResult commandHandPose(const Pose& X_base_hand_target,
+                                        int64_t now_ns) noexcept = 0;
   // Advances the arm to `now_ns`. Real-time safe.
   virtual void update(int64_t now_ns) noexcept = 0;
   // Stops where the arm is (zero velocity). Real-time safe.

@@ -18,10 +18,10 @@ struct SimFtsParams {
   double rate_hz = 1000.0;
   double stiffness_N_per_m = 3000.0;
   double damping_Ns_per_m = 30.0;
-  double friction = 0.3;          // Coulomb coefficient bounding the tangential force
+  double friction = 0.3;  // Coulomb coefficient bounding the tangential force
   double tip_radius_m = 0.01;
-  double noise_N = 0.02;          // standard deviation per force axis
-  double noise_Nm = 0.002;        // standard deviation per torque axis
+  double noise_N = 0.02;    // standard deviation per force axis
+  double noise_Nm = 0.002;  // standard deviation per torque axis
   Vec3 bias_N = Vec3::Zero();
   Vec3 bias_Nm = Vec3::Zero();
   uint64_t seed = 2;

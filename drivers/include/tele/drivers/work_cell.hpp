@@ -24,10 +24,10 @@ struct WorkCell {
 };
 
 struct Contact {
-  double penetration_m = 0.0;         // > 0 when the sphere is inside a box
-  Vec3 normal_base = Vec3::UnitZ();   // outward surface normal at the contact
-  Vec3 point_base = Vec3::Zero();     // closest surface point
-  int box = -1;                       // index into WorkCell::boxes
+  double penetration_m = 0.0;        // > 0 when the sphere is inside a box
+  Vec3 normal_base = Vec3::UnitZ();  // outward surface normal at the contact
+  Vec3 point_base = Vec3::Zero();    // closest surface point
+  int box = -1;                      // index into WorkCell::boxes
 };
 
 // Deepest contact of a sphere (centre, radius) with the cell; false when there is none.

@@ -33,14 +33,14 @@ namespace tele {
 struct MasterStatus {
   double ft_delay_ms_p50 = 0.0;  // window since the previous status() call
   double ft_delay_ms_p99 = 0.0;
-  uint64_t ft_samples = 0;       // in the window
-  double force_N = 0.0;          // magnitude of the force being rendered
+  uint64_t ft_samples = 0;  // in the window
+  double force_N = 0.0;     // magnitude of the force being rendered
   double rtt_ms = 0.0;
   double clock_offset_ms = 0.0;
   bool clock_synced = false;
-  std::string link_state;        // "connecting", "up", "down"
-  double ft_age_ms = 0.0;        // age of the newest FT sample (master clock)
-  uint64_t ft_lost = 0;          // since start
+  std::string link_state;  // "connecting", "up", "down"
+  double ft_age_ms = 0.0;  // age of the newest FT sample (master clock)
+  uint64_t ft_lost = 0;    // since start
 };
 
 class MasterEngine {

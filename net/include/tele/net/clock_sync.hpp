@@ -22,10 +22,10 @@ namespace tele::net {
 
 struct ClockEstimate {
   bool valid = false;
-  int64_t offset_ns = 0;     // slave clock minus master clock
-  int64_t rtt_ns = 0;        // median round trip of the faster half of the window
-  int64_t rtt_last_ns = 0;   // round trip of the newest sample
-  uint64_t samples = 0;      // exchanges accepted so far
+  int64_t offset_ns = 0;    // slave clock minus master clock
+  int64_t rtt_ns = 0;       // median round trip of the faster half of the window
+  int64_t rtt_last_ns = 0;  // round trip of the newest sample
+  uint64_t samples = 0;     // exchanges accepted so far
 };
 
 class ClockSync {

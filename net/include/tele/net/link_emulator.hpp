@@ -88,9 +88,9 @@ class LinkShaper {
 };
 
 struct LinkChannelSpec {
-  std::string name;              // "control", later "video"
-  uint16_t master_side_port = 0; // where the master sends; 0 picks a free port
-  PeerAddress slave;             // where the link forwards to
+  std::string name;               // "control", later "video"
+  uint16_t master_side_port = 0;  // where the master sends; 0 picks a free port
+  PeerAddress slave;              // where the link forwards to
 };
 
 struct LinkRelayConfig {

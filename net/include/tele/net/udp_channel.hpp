@@ -7,8 +7,8 @@
 //
 //   asio::io_context io;
 //   tele::net::UdpChannel ch(io, "127.0.0.1", 47010, "slave control");
-//   ch.startReceiving([&](std::span<const uint8_t> d, const PeerAddress& from, int64_t t_ns) {...});
-//   io.run();   // on the receive thread
+//   ch.startReceiving([&](std::span<const uint8_t> d, const PeerAddress& from, int64_t t_ns)
+//   {...}); io.run();   // on the receive thread
 #pragma once
 
 #include <netinet/in.h>

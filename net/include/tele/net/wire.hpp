@@ -67,9 +67,9 @@ struct CommandMsg {
 };
 
 struct FtSampleMsg {
-  uint64_t sample_index = 0;   // contiguous from the slave's first sample
-  int64_t sensed_ns = 0;       // slave clock, the moment the sensor was read
-  Wrench w_sensor;             // sensor frame
+  uint64_t sample_index = 0;  // contiguous from the slave's first sample
+  int64_t sensed_ns = 0;      // slave clock, the moment the sensor was read
+  Wrench w_sensor;            // sensor frame
   Quat R_base_sensor = Quat::Identity();
   bool contact = false;
 };

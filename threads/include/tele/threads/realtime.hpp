@@ -13,10 +13,10 @@
 namespace tele {
 
 struct RealtimeConfig {
-  std::string name;        // thread name (15 characters are kept), used in logs
-  int priority = 0;        // SCHED_FIFO priority 1..99; 0 keeps SCHED_OTHER
-  std::vector<int> cpus;   // CPUs the thread may run on; empty: any
-  bool enforce = false;    // a refused request is fatal instead of a warning
+  std::string name;       // thread name (15 characters are kept), used in logs
+  int priority = 0;       // SCHED_FIFO priority 1..99; 0 keeps SCHED_OTHER
+  std::vector<int> cpus;  // CPUs the thread may run on; empty: any
+  bool enforce = false;   // a refused request is fatal instead of a warning
 };
 
 // What applyRealtime obtained.

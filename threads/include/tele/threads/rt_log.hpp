@@ -45,11 +45,17 @@ class RtLog {
     if (!ring_.tryPush(r)) dropped_.fetch_add(1, std::memory_order_relaxed);
   }
   template <typename... A>
-  void info(const char* fmt, A... a) noexcept { log(spdlog::level::info, fmt, a...); }
+  void info(const char* fmt, A... a) noexcept {
+    log(spdlog::level::info, fmt, a...);
+  }
   template <typename... A>
-  void warn(const char* fmt, A... a) noexcept { log(spdlog::level::warn, fmt, a...); }
+  void warn(const char* fmt, A... a) noexcept {
+    log(spdlog::level::warn, fmt, a...);
+  }
 
-  [[nodiscard]] uint64_t dropped() const noexcept { return dropped_.load(std::memory_order_relaxed); }
+  [[nodiscard]] uint64_t dropped() const noexcept {
+    return dropped_.load(std::memory_order_relaxed);
+  }
 
  private:
   friend class RtLogDrain;
@@ -67,7 +73,7 @@ class RtLogDrain {
 
   void add(RtLog& log) { logs_.push_back(&log); }  // before start()
   void start();
-  void stop();     // drains what is left, then joins
+  void stop();       // drains what is left, then joins
   void drainOnce();  // writes every pending record now (any non-real-time thread)
 
  private:
