@@ -44,6 +44,10 @@ if(TELE_SANITIZE)
   target_compile_options(tele_options INTERFACE -fsanitize=${TELE_SANITIZE} -fno-omit-frame-pointer
                                                 -fno-sanitize-recover=all)
   target_link_options(tele_options INTERFACE -fsanitize=${TELE_SANITIZE})
+  if(TELE_SANITIZE MATCHES "thread" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+    # Asio's handler fences trip GCC's "atomic_thread_fence is not supported with TSan" warning.
+    target_compile_options(tele_options INTERFACE -Wno-tsan)
+  endif()
 endif()
 
 add_library(tele_asio INTERFACE)

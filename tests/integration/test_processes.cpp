@@ -152,3 +152,29 @@ TEST_CASE("a port in use is a clear start-up error") {
   CHECK(r.code != 0);
   CHECK(r.output.find("slave control: cannot bind UDP 127.0.0.1:") != std::string::npos);
 }
+
+TEST_CASE("SIGINT and SIGTERM stop each executable cleanly, with its metrics written") {
+  const std::string dir = (fs::temp_directory_path() / "tele_it_signals").string();
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string port = std::to_string(freePort());
+  struct Case {
+    std::string exe;
+    std::string signal;
+  };
+  for (const Case& c :
+       {Case{"tele-slave", "INT"}, Case{"tele-link", "TERM"}, Case{"tele-master", "INT"}}) {
+    const std::string out = dir + "/" + c.exe + ".json";
+    // --preserve-status: the exit code is the program's own, not timeout's.
+    const RunResult r =
+        run("timeout --preserve-status -s " + c.signal + " 2 " + kBin + "/" + c.exe +
+            " --set net.slave_control_port=" + port +
+            " --set link.master_port=" + std::to_string(freePort()) + " --metrics-out " + out);
+    INFO(c.exe << ": " << r.output);
+    CHECK(r.code == 0);
+    CHECK(r.output.find(": ready") != std::string::npos);
+    CHECK(r.output.find("summary:") != std::string::npos);
+    REQUIRE(fs::exists(out));
+    CHECK(tele::readJsonFile(out).is_object());
+  }
+}

@@ -193,10 +193,11 @@ TEST_CASE("the relay forwards both ways over loopback with the configured delay"
   relay.stop();
   relay_thread.join();
 
+  // Never early (the delay statistics themselves are checked on LinkShaper, without sockets or
+  // clocks; how late the relay releases is a benchmark figure, reported in link.json).
   REQUIRE(returned == 50);
   for (int i = 0; i < 50; ++i) {
     CHECK(nsToMs(at_slave[i] - sent[i]) >= 3.0);
-    CHECK(nsToMs(at_slave[i] - sent[i]) < 3.0 + 4.0);  // loaded 2-core CI: generous upper bound
     CHECK(nsToMs(back[i] - sent[i]) >= 10.0);
   }
   const auto m = relay.metrics();
