@@ -1,5 +1,7 @@
 // tele-link: the link emulator. A UDP relay between master and slave that applies, in each
 // direction, delay, jitter, loss, reordering, duplication and a bandwidth cap.
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <iostream>
 #include <thread>
@@ -25,7 +27,7 @@ int main(int argc, char** argv) {
   }
   return tele::runMain(argc, argv, app, [&] {
     for (const auto& [key, value] : shortcuts) {
-      if (value >= 0) args.sets.push_back("link." + key + "=" + std::to_string(value));
+      if (value >= 0) args.sets.push_back("link." + key + "=" + fmt::format("{}", value));
     }
     const tele::Profile p = args.load();
     if (args.print_profile) {

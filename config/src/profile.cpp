@@ -498,10 +498,13 @@ Profile parseProfile(const std::string& toml_text, const std::string& source,
     const std::string value = o.substr(eq + 1);
     const KeyDef* def = findKey(key);
     if (!def) throw ConfigError(where + ": unknown key '" + key + "'");
-    // A value that is not valid TOML is taken as a bare string (--set log.level=debug).
+    // String keys take the value as written (--set log.level=debug, realtime.haptic_cpus=1),
+    // unless it is a quoted TOML string; other keys parse it as a TOML value.
     toml::table t;
+    const bool text_key = def->kind == Kind::kString || def->kind == Kind::kCpuList;
     try {
       t = toml::parse("v = " + value);
+      if (text_key && !t.get("v")->is_string()) t = toml::table{{"v", value}};
     } catch (const toml::parse_error&) {
       t = toml::table{{"v", value}};
     }

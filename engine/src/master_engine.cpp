@@ -68,8 +68,16 @@ struct MasterEngine::Impl {
     const int64_t now = t.wake_ns;
     const HapticSample hs = dev.read(now);
 
+    // Link down (nothing valid from the slave for the link timeout): drop the anchor, so that
+    // commands resume only from the pose the slave reports once it is back.
+    const int64_t timeout_ns = msToNs(p.net.link_timeout_ms);
+    if (anchored && now - link.lastNs() > timeout_ns) {
+      anchored = false;
+      anchor_version = slave_hand.version();
+      bump(reanchors);
+    }
     // The mapping anchors to the hand pose the slave reports, so the arm never jumps.
-    if (!anchored) {
+    if (!anchored && slave_hand.version() != anchor_version) {
       Pose hand;
       if (slave_hand.read(hand)) {
         mapping.reanchor(hand);
@@ -93,6 +101,11 @@ struct MasterEngine::Impl {
       fresh = true;
     }
     if (fresh) have_sample = true;
+    // A sample older than the link timeout is no longer the robot's state: fade it out.
+    if (have_sample && now - newest.arrival_ns > timeout_ns) {
+      have_sample = false;
+      bump(ft_stale_fades);
+    }
 
     // Keep re-mapping the newest sample so the rate limit ramps towards it.
     const double dt_s = static_cast<double>(period_ns) * 1e-9;
@@ -149,7 +162,13 @@ struct MasterEngine::Impl {
     if (const auto* s = std::get_if<net::FtSampleMsg>(&m.payload)) {
       onFtSample(*s, t_ns);
     } else if (const auto* pong = std::get_if<net::ClockPongMsg>(&m.payload)) {
-      if (sync.addSample(pong->t1_ns, pong->t2_ns, pong->t3_ns, t_ns)) clock.write(sync.estimate());
+      // Only the answer to a ping we sent counts, once.
+      if (takePing(pong->ping_id, pong->t1_ns) &&
+          sync.addSample(pong->t1_ns, pong->t2_ns, pong->t3_ns, t_ns)) {
+        clock.write(sync.estimate());
+      } else {
+        bump(pongs_refused);
+      }
     } else if (const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
                hb && hb->role == net::Role::kSlave) {
       slave_hand.write(hb->X_base_hand);
@@ -159,19 +178,28 @@ struct MasterEngine::Impl {
     }
   }
 
-  // Only samples newer than every one before reach the haptic loop.
+  // Only samples newer than every one before reach the haptic loop. An older index after a
+  // silence of the link timeout starts a new stream (the slave restarted).
   void onFtSample(const net::FtSampleMsg& s, int64_t t_ns) {
     if (ft_have_first && s.sample_index <= ft_highest) {
-      bump(ft_out_of_order);
-      return;
+      if (t_ns - ft_last_accept_ns <= msToNs(p.net.link_timeout_ms)) {
+        bump(ft_out_of_order);
+        return;
+      }
+      ft_lost_before += ft_highest - ft_first + 1 - ft_accepted_stream;
+      ft_have_first = false;
+      bump(ft_stream_resets);
     }
     if (!ft_have_first) {
       ft_first = s.sample_index;
+      ft_accepted_stream = 0;
       ft_have_first = true;
     }
     ft_highest = s.sample_index;
-    ft_accepted.store(ft_accepted.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
-    ft_lost.store(ft_highest - ft_first + 1 - ft_accepted.load(std::memory_order_relaxed),
+    ft_last_accept_ns = t_ns;
+    ++ft_accepted_stream;
+    bump(ft_accepted);
+    ft_lost.store(ft_lost_before + (ft_highest - ft_first + 1 - ft_accepted_stream),
                   std::memory_order_relaxed);
     if (!ft_ring.tryPush(FtArrival{s, t_ns})) bump(ft_ring_overflow);
   }
@@ -184,9 +212,21 @@ struct MasterEngine::Impl {
     arm(heartbeat_timer, p.net.heartbeat_ms, [this] { sendHeartbeat(); });
   }
 
+  bool takePing(uint32_t id, int64_t t1) {
+    for (auto& [sent_id, sent_t1] : pings_in_flight) {
+      if (sent_id == id && sent_t1 == t1 && id != 0) {
+        sent_id = 0;
+        return true;
+      }
+    }
+    return false;
+  }
+
   void sendPing() {
     const int64_t t1 = nowNs();
-    sendFromNet(net::ClockPingMsg{++ping_id, t1}, t1);
+    ++ping_id;
+    pings_in_flight[ping_id % pings_in_flight.size()] = {ping_id, t1};
+    sendFromNet(net::ClockPingMsg{ping_id, t1}, t1);
     // Ping fast until the filter window is full, then at the configured period.
     const double next_ms = sync.estimate().samples < net::ClockSync::kWindow
                                ? std::min(20.0, p.net.clock_sync_ms)
@@ -239,6 +279,7 @@ struct MasterEngine::Impl {
   ForceMapping fmap;
   PhaseAligner aligner;
   bool anchored = false;
+  uint64_t anchor_version = 0;  // slave_hand version the anchor waits to change from
   bool have_sample = false;
   FtArrival newest;
   uint32_t command_seq = 0;
@@ -247,6 +288,8 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> commands_sent{0};
   std::atomic<uint64_t> ft_superseded{0};
   std::atomic<uint64_t> ft_unsynced{0};
+  std::atomic<uint64_t> ft_stale_fades{0};
+  std::atomic<uint64_t> reanchors{0};
   std::atomic<int64_t> newest_sensed_master_ns{0};
   std::array<std::atomic<double>, 3> force_N{};
   std::atomic<double> peak_force_N{0.0};
@@ -257,12 +300,18 @@ struct MasterEngine::Impl {
   detail::LinkWatch link;
   uint32_t net_seq = 0;
   uint32_t ping_id = 0;
+  std::array<std::pair<uint32_t, int64_t>, 16> pings_in_flight{};
+  std::atomic<uint64_t> pongs_refused{0};
   uint32_t last_seq_from_slave = 0;
   std::atomic<uint64_t> wrong_direction{0};
   std::atomic<uint64_t> unexpected_peer{0};
   bool ft_have_first = false;
   uint64_t ft_first = 0;
   uint64_t ft_highest = 0;
+  uint64_t ft_accepted_stream = 0;
+  uint64_t ft_lost_before = 0;
+  int64_t ft_last_accept_ns = 0;
+  std::atomic<uint64_t> ft_stream_resets{0};
   std::atomic<uint64_t> ft_accepted{0};
   std::atomic<uint64_t> ft_lost{0};
   std::atomic<uint64_t> ft_out_of_order{0};
@@ -282,6 +331,7 @@ MasterEngine::~MasterEngine() {
 void MasterEngine::start() {
   Impl& m = *impl_;
   if (m.started) return;
+  if (m.t_start_ns != 0) throw Error("MasterEngine runs once: construct a new one to start again");
   const Profile& p = m.p;
 
   // Where commands go: the link emulator when it is in the path, else the slave itself.
@@ -401,6 +451,9 @@ nlohmann::json MasterEngine::metrics() const {
       {"ft_samples_superseded", m.ft_superseded.load()},
       {"ft_samples_unsynced", m.ft_unsynced.load()},
       {"ft_ring_overflow", m.ft_ring_overflow.load()},
+      {"ft_stream_resets", m.ft_stream_resets.load()},
+      {"ft_stale_fades", m.ft_stale_fades.load()},
+      {"reanchors", m.reanchors.load()},
       {"commands_sent", m.commands_sent.load()},
       {"command_send_failures", m.channel ? m.channel->sendFailures() : 0},
       {"force",
@@ -414,7 +467,8 @@ nlohmann::json MasterEngine::metrics() const {
         {"rtt_last_ms", synced ? nsToMs(ce.rtt_last_ns) : 0.0},
         {"clock_offset_ms", synced ? nsToMs(ce.offset_ns) : 0.0},
         {"clock_samples", synced ? ce.samples : 0},
-        {"clock_synced", synced}}},
+        {"clock_synced", synced},
+        {"pongs_refused", m.pongs_refused.load()}}},
       {"rejected", detail::rejectsJson(m.rejects, m.wrong_direction.load(),
                                        m.unexpected_peer.load(), m.ft_out_of_order.load())},
       {"phase_align",

@@ -120,35 +120,48 @@ struct SlaveEngine::Impl {
       rejects.count(e);
       return;
     }
-    if (const auto* c = std::get_if<net::CommandMsg>(&m.payload)) {
-      // Commands are ordered by the master's send time, which survives a master restart.
+    // Only what a master sends is for us; the rest is counted and dropped before it can teach
+    // us a peer.
+    const auto* c = std::get_if<net::CommandMsg>(&m.payload);
+    const auto* ping = std::get_if<net::ClockPingMsg>(&m.payload);
+    const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
+    if (!c && !ping && !(hb && hb->role == net::Role::kMaster)) {
+      bump(wrong_direction);
+      return;
+    }
+    if (!acceptSender(from, t)) {
+      bump(unexpected_peer);
+      return;
+    }
+    if (c) {
+      // Commands are applied in the order the master sent them.
       if (have_cmd && m.header.sender_ns <= last_cmd_sender_ns) {
         bump(commands_out_of_order);
         return;
       }
       have_cmd = true;
       last_cmd_sender_ns = m.header.sender_ns;
-      learnPeer(from, t);
       bump(commands_received);
       if (!cmd_ring.tryPush(CommandArrival{*c, m.header.seq})) bump(cmd_ring_overflow);
-    } else if (const auto* ping = std::get_if<net::ClockPingMsg>(&m.payload)) {
-      learnPeer(from, t);
+    } else if (ping) {
       const net::ClockPongMsg pong{ping->ping_id, ping->t1_ns, t, clock.now()};
       sendFromNet(pong, pong.t3_ns);
-    } else if (const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
-               hb && hb->role == net::Role::kMaster) {
-      learnPeer(from, t);
-    } else {
-      bump(wrong_direction);
     }
   }
 
-  void learnPeer(const net::PeerAddress& from, int64_t t) {
-    link.heard(t);
+  // The master is the first sender; another takes over only after the current one has been
+  // silent for the link timeout (it restarted), so stray senders cannot steer the arm or divert
+  // the FT stream. A take-over starts a new session: command ordering restarts with it.
+  bool acceptSender(const net::PeerAddress& from, int64_t t) {
     if (!(from == master)) {
+      if (master.valid() && t - link.lastNs() <= msToNs(p.net.link_timeout_ms)) return false;
       master = from;
       peer.write(from);
+      have_cmd = false;
+      bump(master_changes);
     }
+    link.heard(t);
+    return true;
   }
 
   void sendHeartbeat() {
@@ -220,6 +233,8 @@ struct SlaveEngine::Impl {
   std::atomic<uint64_t> commands_out_of_order{0};
   std::atomic<uint64_t> cmd_ring_overflow{0};
   std::atomic<uint64_t> wrong_direction{0};
+  std::atomic<uint64_t> unexpected_peer{0};
+  std::atomic<uint64_t> master_changes{0};
 };
 
 SlaveEngine::SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts)
@@ -232,12 +247,18 @@ SlaveEngine::~SlaveEngine() {
 void SlaveEngine::start() {
   Impl& s = *impl_;
   if (s.started) return;
+  if (s.t_start_ns != 0) throw Error("SlaveEngine runs once: construct a new one to start again");
   const Profile& p = s.p;
   s.channel = std::make_unique<net::UdpChannel>(s.io, p.net.slave_host, p.net.slave_control_port,
                                                 "slave control");
   if (p.realtime.lock_memory) s.memory_locked = lockProcessMemory(p.realtime.enforce);
   s.arm.open();
-  s.fts.open();
+  try {
+    s.fts.open();
+  } catch (...) {
+    s.arm.close();
+    throw;
+  }
   s.hand.write(s.arm.state().X_base_hand);
 
   s.channel->startReceiving([&s](std::span<const uint8_t> d, const net::PeerAddress& from,
@@ -303,7 +324,8 @@ SlaveStatus SlaveEngine::status() const {
   for (int i = 0; i < 3; ++i) f[i] = s.last_force_N[static_cast<size_t>(i)].load();
   st.force_N = f.norm();
   st.moving = s.moving.load();
-  st.rejected = s.rejects.total() + s.wrong_direction.load() + s.commands_out_of_order.load();
+  st.rejected = s.rejects.total() + s.wrong_direction.load() + s.unexpected_peer.load() +
+                s.commands_out_of_order.load();
   return st;
 }
 
@@ -336,9 +358,12 @@ nlohmann::json SlaveEngine::metrics() const {
        {{"samples", s.tare_count},
         {"bias_N", {s.bias.force_N[0], s.bias.force_N[1], s.bias.force_N[2]}}}},
       {"arm", {{"motions", s.arm.state().motion_id}, {"moving", s.moving.load()}}},
-      {"link", {{"state", s.link.state(s.clock.now())}, {"master", masterAddress(s)}}},
-      {"rejected",
-       detail::rejectsJson(s.rejects, s.wrong_direction.load(), 0, s.commands_out_of_order.load())},
+      {"link",
+       {{"state", s.link.state(s.clock.now())},
+        {"master", masterAddress(s)},
+        {"master_changes", s.master_changes.load()}}},
+      {"rejected", detail::rejectsJson(s.rejects, s.wrong_direction.load(),
+                                       s.unexpected_peer.load(), s.commands_out_of_order.load())},
   };
   if (s.control) {
     j["control_wake_latency_us"] = histogramJson(s.control->wakeLatencyNs().snapshot(), 1e3);

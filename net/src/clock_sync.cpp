@@ -5,13 +5,22 @@
 namespace tele::net {
 
 bool ClockSync::addSample(int64_t t1, int64_t t2, int64_t t3, int64_t t4) noexcept {
+  // Hostile or corrupt timestamps: refuse anything whose differences overflow or whose round
+  // trip and turnaround are not plausible, before using them.
+  int64_t up = 0;
+  int64_t down = 0;
+  if (t4 < t1 || t3 < t2 || t4 - t1 > kMaxRoundTripNs || t3 - t2 > kMaxRoundTripNs ||
+      __builtin_sub_overflow(t2, t1, &up) || __builtin_sub_overflow(t3, t4, &down)) {
+    ++rejected_;
+    return false;
+  }
   const int64_t rtt = (t4 - t1) - (t3 - t2);
-  if (t4 < t1 || t3 < t2 || rtt < 0) {
+  if (rtt < 0) {
     ++rejected_;
     return false;
   }
   // Halve each difference before adding so large clock offsets cannot overflow.
-  const int64_t offset = (t2 - t1) / 2 + (t3 - t4) / 2;
+  const int64_t offset = up / 2 + down / 2;
   window_[static_cast<size_t>(next_)] = Sample{offset, rtt};
   next_ = (next_ + 1) % kWindow;
   if (filled_ < kWindow) ++filled_;

@@ -13,7 +13,7 @@ namespace tele::net {
 LinkShaper::LinkShaper(const LinkDirectionParams& params, uint64_t seed) : p_(params), rng_(seed) {
   if (p_.bandwidth_mbps > 0.0) {
     bytes_per_ns_ = p_.bandwidth_mbps * 1e6 / 8.0 / 1e9;
-    burst_bytes_ = std::max(p_.burst_kb * 1024.0, 65536.0);
+    burst_bytes_ = p_.burst_kb * 1024.0;
     tokens_ = burst_bytes_;
   }
 }
@@ -167,12 +167,11 @@ void LinkRelay::arm() {
   if (next >= armed_for_ns_) return;
   armed_for_ns_ = next;
   timer_.expires_at(std::chrono::steady_clock::time_point(std::chrono::nanoseconds(next)));
+  // Re-arming cancels the wait in flight; that cancelled handler must not touch the timer again
+  // (it would cancel the new wait in turn and spin).
   timer_.async_wait([this](asio::error_code ec) {
+    if (ec == asio::error::operation_aborted) return;
     armed_for_ns_ = INT64_MAX;
-    if (ec == asio::error::operation_aborted) {
-      arm();
-      return;
-    }
     releaseDue();
     arm();
   });
@@ -240,6 +239,7 @@ nlohmann::json LinkRelay::metrics() const {
                               {"master", ch.master.toString()},
                               {"slave", ch.spec.slave.toString()},
                               {"master_changes", ch.master_changes},
+                              {"dropped_not_from_slave", ch.not_from_slave},
                               {"dropped_no_master", ch.to_master_no_peer}};
   }
   return nlohmann::json{{"to_slave", dir(to_slave_, lateness_ns_[0])},

@@ -77,6 +77,10 @@ TEST_CASE("--set overrides apply in order and are typed by the schema") {
   CHECK(p.log.level == "debug");
   CHECK_FALSE(p.master.phase_align);
   CHECK(p.realtime.haptic_cpus == std::vector<int>{0, 1});
+  CHECK(loadProfile("default", {"realtime.haptic_cpus=1"}).realtime.haptic_cpus ==
+        std::vector<int>{1});
+  CHECK(loadProfile("default", {"net.slave_host=localhost"}).net.slave_host == "localhost");
+  CHECK(loadProfile("default", {"profile.description=10"}).profile.description == "10");
   CHECK(p.fts.bias_N[2] == 0.3);
 }
 

@@ -157,3 +157,38 @@ TEST_CASE("hostile datagrams are counted and never move the arm") {
   CHECK(m["rejected"]["non_finite"].get<int>() > 0);
   CHECK(m["rejected"]["out_of_range"].get<int>() > 0);
 }
+
+TEST_CASE("a second sender cannot steer the arm while the master is alive") {
+  Session s(directProfile());
+  REQUIRE(waitFor([&] { return s.slave.status().commands_received > 500; }, 20.0));
+  asio::io_context io;
+  net::UdpChannel intruder(io, "127.0.0.1", 0, "intruder");
+  const auto to = net::resolvePeer("127.0.0.1", s.slave.controlPort(), "slave");
+  std::array<uint8_t, net::kMaxDatagram> buf{};
+  net::CommandMsg cmd;
+  cmd.X_base_hand.p = Vec3(0.3, 0.3, 0.3);  // reachable, far from where the operator is
+  for (int i = 0; i < 500; ++i) {
+    const size_t n = net::encode(net::Header{net::MsgType::kCommand, 1, nowNs()}, cmd, buf);
+    intruder.sendTo({buf.data(), n}, to);
+  }
+  REQUIRE(waitFor([&] { return s.slave.status().rejected >= 500; }, 10.0));
+  s.stop();
+  const auto sm = s.slave.metrics();
+  CHECK(sm["rejected"]["unexpected_peer"] == 500);
+  CHECK(sm["link"]["master_changes"] == 1);
+  // The arm followed the operator only: it is nowhere near the intruder's target.
+  CHECK((s.slave_dev.arm.state().X_base_hand.p - cmd.X_base_hand.p).norm() > 0.1);
+}
+
+TEST_CASE("when the slave goes silent the force fades out and the mapping re-anchors") {
+  // A sensor bias the slave does not tare away gives a steady force to fade.
+  Session s(directProfile({"fts.tare_samples=0", "fts.bias_N=[0, 0, 8]"}));
+  REQUIRE(waitFor([&] { return s.master->status().force_N > 1.0; }, 20.0));
+  s.slave.stop();
+  REQUIRE(waitFor([&] { return s.master->status().force_N == 0.0; }, 5.0));
+  CHECK(s.master->status().link_state == "down");
+  s.master->stop();
+  const auto m = s.master->metrics();
+  CHECK(m["ft_stale_fades"] == 1);
+  CHECK(m["reanchors"] == 1);
+}

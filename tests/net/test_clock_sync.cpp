@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <climits>
 #include <random>
 
 #include "tele/core/clock.hpp"
@@ -75,6 +76,10 @@ TEST_CASE("inconsistent timestamps are refused") {
   CHECK_FALSE(sync.addSample(100, 50, 40, 200));  // t3 < t2
   CHECK_FALSE(sync.addSample(100, 0, 500, 200));  // turnaround longer than the round trip
   CHECK_FALSE(sync.addSample(100, 0, 0, 50));     // t4 < t1
-  CHECK(sync.rejected() == 3);
+  // Forged extremes: differences that overflow, round trips beyond 10 s.
+  CHECK_FALSE(sync.addSample(-INT64_MAX, INT64_MAX - 10, INT64_MAX, -INT64_MAX + 5));
+  CHECK_FALSE(sync.addSample(0, 0, 0, sToNs(11.0)));
+  CHECK_FALSE(sync.addSample(0, 0, sToNs(11.0), sToNs(11.0) + 1));
+  CHECK(sync.rejected() == 6);
   CHECK_FALSE(sync.estimate().valid);
 }

@@ -138,14 +138,14 @@ TEST_CASE("the bandwidth cap holds the long-run rate and queues bursts") {
 TEST_CASE("a full bottleneck queue tail-drops") {
   LinkDirectionParams p;
   p.bandwidth_mbps = 1.0;
-  p.burst_kb = 1.0;  // raised to one maximum datagram (64 KiB)
+  p.burst_kb = 1.0;
   p.queue_kb = 10.0;
   LinkShaper s(p, 23);
   std::array<int64_t, 2> rel{};
   int passed = 0;
   for (int i = 0; i < 1000; ++i) passed += s.admit(0, 1000, rel);
-  // 64 datagrams fit in the bucket, 10 KiB more queue; the rest are dropped.
-  CHECK(passed == doctest::Approx(64 + 10).epsilon(0.05));
+  // One datagram fits in the 1 KiB bucket, 10 KiB more queue; the rest are dropped.
+  CHECK(passed == 1 + 10);
   CHECK(s.stats().dropped_queue == static_cast<uint64_t>(1000 - passed));
 }
 

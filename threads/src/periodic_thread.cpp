@@ -2,6 +2,8 @@
 
 #include <time.h>
 
+#include <cerrno>
+
 #include "tele/core/clock.hpp"
 
 namespace tele {
@@ -49,7 +51,8 @@ void PeriodicThread::run() {
   uint64_t index = 0;
   while (running_.load(std::memory_order_relaxed)) {
     const timespec ts = toTimespec(deadline);
-    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) != 0) {
+    // Only a signal interrupts an absolute sleep; any other error would not go away by retrying.
+    while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     }
     const int64_t wake = nowNs();
     wake_latency_.record(wake - deadline);

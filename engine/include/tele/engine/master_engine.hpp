@@ -51,16 +51,17 @@ class MasterEngine {
   MasterEngine(const MasterEngine&) = delete;
   MasterEngine& operator=(const MasterEngine&) = delete;
 
-  // Opens the device, binds the socket, starts the threads. Throws tele::Error (port in use,
+  // Opens the device, binds the socket, starts the threads. An engine runs once: start() after
+  // stop() throws tele::Error. Throws tele::Error (port in use,
   // device refused, enforced real-time request refused). Not real-time.
   void start();
   // Stops and joins all threads, releases the device. Idempotent.
   void stop();
 
-  // Thread-safe; allocates. Not for real-time threads.
+  // Live view; from one (non-real-time) thread at a time; allocates.
   [[nodiscard]] MasterStatus status();
-  // Every metric as JSON. Complete and consistent after stop(); while running, counters may lag
-  // one another (status() is the cheap live view).
+  // Every metric as JSON. Call after stop() (before it, the loops are still writing); while
+  // running, use status().
   [[nodiscard]] nlohmann::json metrics() const;
   // The local port of the control socket (after start()).
   [[nodiscard]] uint16_t controlPort() const;

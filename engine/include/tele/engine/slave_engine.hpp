@@ -41,14 +41,15 @@ class SlaveEngine {
   SlaveEngine(const SlaveEngine&) = delete;
   SlaveEngine& operator=(const SlaveEngine&) = delete;
 
-  // Opens the devices, binds the socket, starts the threads. Throws tele::Error.
+  // Opens the devices, binds the socket, starts the threads. Throws tele::Error. An engine runs
+  // once: start() after stop() throws.
   void start();
   // Holds the arm, stops and joins the threads, closes the devices. Idempotent.
   void stop();
 
   [[nodiscard]] SlaveStatus status() const;
-  // Every metric as JSON. Complete and consistent after stop(); while running, counters may lag
-  // one another (status() is the cheap live view).
+  // Every metric as JSON. Call after stop() (before it, the loops are still writing); while
+  // running, use status().
   [[nodiscard]] nlohmann::json metrics() const;
   [[nodiscard]] uint16_t controlPort() const;
 

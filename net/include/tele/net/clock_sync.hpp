@@ -31,9 +31,12 @@ struct ClockEstimate {
 class ClockSync {
  public:
   static constexpr int kWindow = 64;
+  // Exchanges with a longer round trip or turnaround are refused (10 s).
+  static constexpr int64_t kMaxRoundTripNs = 10'000'000'000;
 
-  // Adds one exchange; false (and ignored) when its timestamps are inconsistent (t4 < t1 or a
-  // negative round trip).
+  // Adds one exchange; false (and ignored) when its timestamps are inconsistent: t4 < t1, t3 < t2,
+  // a negative round trip, a round trip or turnaround beyond kMaxRoundTripNs, or differences
+  // that overflow.
   bool addSample(int64_t t1, int64_t t2, int64_t t3, int64_t t4) noexcept;
   [[nodiscard]] const ClockEstimate& estimate() const noexcept { return est_; }
   [[nodiscard]] uint64_t rejected() const noexcept { return rejected_; }

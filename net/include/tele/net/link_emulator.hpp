@@ -38,7 +38,7 @@ struct LinkDirectionParams {
   double reorder_ms = 2.0;      // how long a reordered datagram is held back
   double duplicate = 0.0;       // probability a datagram is delivered twice (0..1)
   double bandwidth_mbps = 0.0;  // bottleneck rate; 0 = unlimited
-  double burst_kb = 64.0;       // token-bucket depth (at least one maximum datagram)
+  double burst_kb = 64.0;       // token-bucket depth
   double queue_kb = 512.0;      // bottleneck queue; datagrams beyond are tail-dropped
 };
 
@@ -128,6 +128,7 @@ class LinkRelay {
     PeerAddress master;  // learned from the master's datagrams
     int64_t master_heard_ns = 0;
     uint64_t master_changes = 0;
+    uint64_t not_from_slave = 0;
     uint64_t to_master_no_peer = 0;
   };
   // A new master address replaces a silent one after this long.

@@ -24,6 +24,7 @@ class Mailbox {
   static_assert(std::is_trivially_destructible_v<T> && std::is_copy_constructible_v<T>,
                 "mailbox values are copied bytewise");
   static constexpr size_t kWords = (sizeof(T) + sizeof(uint64_t) - 1) / sizeof(uint64_t);
+  static constexpr int kMaxAttempts = 64;
 
  public:
   // Publishes `v`. Single writer. Real-time safe.
@@ -38,18 +39,23 @@ class Mailbox {
     seq_.store(s + 2, std::memory_order_release);
   }
 
-  // Copies the newest value into `out`; false if nothing was ever written. Real-time safe.
+  // Copies the newest value into `out`. False if nothing was ever written, or if a write was in
+  // progress for kMaxAttempts tries (the caller keeps its previous value). Real-time safe.
   [[nodiscard]] bool read(T& out) const noexcept {
     std::array<uint64_t, kWords> buf{};
-    for (;;) {
+    // Bounded: a writer preempted mid-write by a higher-priority reader on its CPU would
+    // otherwise make the reader spin until the writer runs again.
+    for (int attempt = 0; attempt < kMaxAttempts; ++attempt) {
       const uint64_t s1 = seq_.load(std::memory_order_acquire);
       if (s1 == 0) return false;
       if (s1 & 1u) continue;
       for (size_t i = 0; i < kWords; ++i) buf[i] = words_[i].load(std::memory_order_acquire);
-      if (seq_.load(std::memory_order_relaxed) == s1) break;
+      if (seq_.load(std::memory_order_relaxed) == s1) {
+        std::memcpy(static_cast<void*>(&out), buf.data(), sizeof(T));
+        return true;
+      }
     }
-    std::memcpy(static_cast<void*>(&out), buf.data(), sizeof(T));
-    return true;
+    return false;
   }
 
   // Number of writes so far; changes when a new value is published.
