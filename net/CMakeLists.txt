@@ -2,7 +2,9 @@ add_library(tele_net STATIC
   src/wire.cpp
   src/udp_channel.cpp
   src/clock_sync.cpp
-  src/link_emulator.cpp)
+  src/link_emulator.cpp
+  src/video_fragmenter.cpp
+  src/frame_reassembly.cpp)
 add_library(tele::net ALIAS tele_net)
 target_include_directories(tele_net PUBLIC include)
 target_link_libraries(tele_net PUBLIC tele::core tele_asio nlohmann_json::nlohmann_json PRIVATE tele_options)

@@ -35,7 +35,8 @@ tele_add_test(test_drivers
   LIBS tele::drivers)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
-  LIBS tele::net LABELS threaded)
+          net/test_video_fragments.cpp
+  LIBS tele::net tele_rt_guard LABELS threaded)
 tele_add_test(test_config
   SOURCES config/test_profile.cpp
   LIBS tele::config)

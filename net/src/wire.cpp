@@ -14,6 +14,7 @@ constexpr size_t kHeartbeatSize = 8 + 3 * 8 + 4 * 8;
 constexpr size_t kClockPingSize = 16;
 constexpr size_t kClockPongSize = 32;
 constexpr double kUnitQuatTolerance = 1e-3;
+static_assert(kVideoFragmentFixedSize == 4 + 2 + 2 + 8 + 4 + 4 + 2 + 2 + 1 + 1 + 2);
 
 // Little-endian writer over a span whose size the caller has checked.
 class Writer {
@@ -43,6 +44,10 @@ class Writer {
   void zeros(size_t n) {
     std::memset(p_, 0, n);
     p_ += n;
+  }
+  void bytes(std::span<const uint8_t> b) {
+    if (!b.empty()) std::memcpy(p_, b.data(), b.size());
+    p_ += b.size();
   }
 
  private:
@@ -80,7 +85,13 @@ class Reader {
     const double w = f64(), x = f64(), y = f64(), z = f64();
     return Quat(w, x, y, z);
   }
-  void skip(size_t n) { p_ += n; }
+  // True when the next n bytes (reserved padding) are all zero; consumes them.
+  bool zeros(size_t n) {
+    bool ok = true;
+    for (size_t i = 0; i < n; ++i) ok = ok && *p_++ == 0;
+    return ok;
+  }
+  const uint8_t* here() const { return p_; }
 
  private:
   const uint8_t* p_;
@@ -105,7 +116,8 @@ MsgType typeOf(const Payload& p) noexcept {
     case 1: return MsgType::kFtSample;
     case 2: return MsgType::kHeartbeat;
     case 3: return MsgType::kClockPing;
-    default: return MsgType::kClockPong;
+    case 4: return MsgType::kClockPong;
+    default: return MsgType::kVideoFragment;
   }
 }
 
@@ -136,21 +148,24 @@ size_t payloadSize(MsgType t) noexcept {
     case MsgType::kHeartbeat: return kHeartbeatSize;
     case MsgType::kClockPing: return kClockPingSize;
     case MsgType::kClockPong: return kClockPongSize;
+    case MsgType::kVideoFragment: return kVideoFragmentFixedSize;
     default: return 0;
   }
 }
 
 size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcept {
   const MsgType type = typeOf(p);
-  const size_t size = kHeaderSize + payloadSize(type);
-  if (out.size() < size) return 0;
+  const auto* video = std::get_if<VideoFragmentMsg>(&p);
+  const size_t payload_len = payloadSize(type) + (video != nullptr ? video->data.size() : 0);
+  const size_t size = kHeaderSize + payload_len;
+  if (out.size() < size || size > kMaxDatagram) return 0;
   Writer w(out.data());
   w.u32(kMagic);
   w.u8(kProtocolVersion);
   w.u8(static_cast<uint8_t>(type));
   w.u16(0);
   w.u32(h.seq);
-  w.u16(static_cast<uint16_t>(payloadSize(type)));
+  w.u16(static_cast<uint16_t>(payload_len));
   w.u16(0);
   w.i64(h.sender_ns);
   if (const auto* c = std::get_if<CommandMsg>(&p)) {
@@ -182,6 +197,19 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
     w.i64(pong->t1_ns);
     w.i64(pong->t2_ns);
     w.i64(pong->t3_ns);
+  } else if (video != nullptr) {
+    w.u32(video->frame_id);
+    w.u16(video->fragment_index);
+    w.u16(video->fragment_count);
+    w.i64(video->capture_ns);
+    w.u32(video->frame_bytes);
+    w.u32(video->offset);
+    w.u16(video->width);
+    w.u16(video->height);
+    w.u8(static_cast<uint8_t>(video->codec));
+    w.u8(video->quality);
+    w.u16(0);
+    w.bytes(video->data);
   }
   return size;
 }
@@ -206,7 +234,10 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
   out.header.sender_ns = r.i64();
   if (flags != 0 || reserved != 0) return DecodeError::kBadFlags;
   if (payload_len != in.size() - kHeaderSize) return DecodeError::kLengthMismatch;
-  if (payload_len != payloadSize(type)) return DecodeError::kBadPayloadSize;
+  if (type == MsgType::kVideoFragment ? payload_len < payloadSize(type)
+                                      : payload_len != payloadSize(type)) {
+    return DecodeError::kBadPayloadSize;
+  }
 
   // Payload, with value checks per type.
   switch (type) {
@@ -228,6 +259,7 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       f.w_sensor.torque_Nm = r.vec3();
       f.R_base_sensor = r.quat();
       const uint8_t contact = r.u8();
+      if (!r.zeros(7)) return DecodeError::kBadFlags;
       if (!f.w_sensor.force_N.allFinite() || !f.w_sensor.torque_Nm.allFinite() ||
           !f.R_base_sensor.coeffs().allFinite()) {
         return DecodeError::kNonFinite;
@@ -246,7 +278,7 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
         return DecodeError::kOutOfRange;
       }
       hb.role = static_cast<Role>(role);
-      r.skip(3);
+      if (!r.zeros(3)) return DecodeError::kBadFlags;
       hb.last_seq_received = r.u32();
       hb.X_base_hand.p = r.vec3();
       hb.X_base_hand.q = r.quat();
@@ -257,7 +289,7 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
     case MsgType::kClockPing: {
       ClockPingMsg p;
       p.ping_id = r.u32();
-      r.skip(4);
+      if (!r.zeros(4)) return DecodeError::kBadFlags;
       p.t1_ns = r.i64();
       out.payload = p;
       return DecodeError::kOk;
@@ -265,12 +297,38 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
     case MsgType::kClockPong: {
       ClockPongMsg p;
       p.ping_id = r.u32();
-      r.skip(4);
+      if (!r.zeros(4)) return DecodeError::kBadFlags;
       p.t1_ns = r.i64();
       p.t2_ns = r.i64();
       p.t3_ns = r.i64();
       if (p.t3_ns < p.t2_ns) return DecodeError::kOutOfRange;
       out.payload = p;
+      return DecodeError::kOk;
+    }
+    case MsgType::kVideoFragment: {
+      VideoFragmentMsg v;
+      v.frame_id = r.u32();
+      v.fragment_index = r.u16();
+      v.fragment_count = r.u16();
+      v.capture_ns = r.i64();
+      v.frame_bytes = r.u32();
+      v.offset = r.u32();
+      v.width = r.u16();
+      v.height = r.u16();
+      const uint8_t codec = r.u8();
+      v.quality = r.u8();
+      if (r.u16() != 0) return DecodeError::kBadFlags;
+      v.data = std::span<const uint8_t>(r.here(), payload_len - kVideoFragmentFixedSize);
+      if (v.fragment_count == 0 || v.fragment_index >= v.fragment_count) {
+        return DecodeError::kOutOfRange;
+      }
+      if (v.frame_bytes > kMaxFrameBytes) return DecodeError::kOutOfRange;
+      // 64-bit sum: offset and size cannot wrap.
+      if (uint64_t{v.offset} + v.data.size() > v.frame_bytes) return DecodeError::kOutOfRange;
+      if (v.width == 0 || v.height == 0) return DecodeError::kOutOfRange;
+      if (codec != static_cast<uint8_t>(VideoCodec::kJpeg)) return DecodeError::kOutOfRange;
+      v.codec = static_cast<VideoCodec>(codec);
+      out.payload = v;
       return DecodeError::kOk;
     }
     default: return DecodeError::kUnsupportedType;

@@ -1,6 +1,8 @@
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <limits>
 #include <memory>
 #include <random>
@@ -45,6 +47,52 @@ FtSampleMsg sampleFt() {
   return f;
 }
 
+const std::vector<uint8_t>& sampleVideoData() {
+  static const std::vector<uint8_t> data = [] {
+    std::vector<uint8_t> d(300);
+    for (size_t i = 0; i < d.size(); ++i) d[i] = static_cast<uint8_t>(i * 7 + 3);
+    return d;
+  }();
+  return data;
+}
+
+VideoFragmentMsg sampleVideo() {
+  VideoFragmentMsg v;
+  v.frame_id = 0xCAFEF00Du;
+  v.fragment_index = 2;
+  v.fragment_count = 5;
+  v.capture_ns = -1'000'000'007;
+  v.frame_bytes = 1300;
+  v.offset = 600;
+  v.width = 640;
+  v.height = 480;
+  v.codec = VideoCodec::kJpeg;
+  v.quality = 85;
+  v.data = sampleVideoData();
+  return v;
+}
+
+// Offset of each kVideoFragment field in the datagram.
+constexpr size_t kVfFrameId = kHeaderSize + 0;
+constexpr size_t kVfIndex = kHeaderSize + 4;
+constexpr size_t kVfCount = kHeaderSize + 6;
+constexpr size_t kVfFrameBytes = kHeaderSize + 16;
+constexpr size_t kVfOffset = kHeaderSize + 20;
+constexpr size_t kVfWidth = kHeaderSize + 24;
+constexpr size_t kVfHeight = kHeaderSize + 26;
+constexpr size_t kVfCodec = kHeaderSize + 28;
+constexpr size_t kVfQuality = kHeaderSize + 29;
+constexpr size_t kVfReserved = kHeaderSize + 30;
+
+void putU16(std::vector<uint8_t>& b, size_t at, uint16_t v) {
+  b[at] = static_cast<uint8_t>(v);
+  b[at + 1] = static_cast<uint8_t>(v >> 8);
+}
+
+void putU32(std::vector<uint8_t>& b, size_t at, uint32_t v) {
+  for (size_t i = 0; i < 4; ++i) b[at + i] = static_cast<uint8_t>(v >> (8 * i));
+}
+
 }  // namespace
 
 TEST_CASE("every message type round-trips exactly") {
@@ -54,10 +102,12 @@ TEST_CASE("every message type round-trips exactly") {
       HeartbeatMsg{Role::kSlave, 99, Pose{Vec3(0.1, 0.2, 0.3), Quat::Identity()}},
       ClockPingMsg{5, 1'000'000'000'123},
       ClockPongMsg{5, 1'000'000'000'123, 2'000'000'000'000, 2'000'000'000'050},
+      sampleVideo(),
   };
   for (const auto& p : payloads) {
     const auto b = encoded(p, 0xFFFFFFFEu, -7);
-    CHECK(b.size() == kHeaderSize + payloadSize(typeOf(p)));
+    const auto* video = std::get_if<VideoFragmentMsg>(&p);
+    CHECK(b.size() == kHeaderSize + payloadSize(typeOf(p)) + (video ? video->data.size() : 0));
     Message m;
     REQUIRE(decode(b, m) == DecodeError::kOk);
     CHECK(m.header.type == typeOf(p));
@@ -100,6 +150,162 @@ TEST_CASE("the encoding is little-endian with the documented header layout") {
 TEST_CASE("encode refuses a buffer that is too small") {
   std::vector<uint8_t> small(kHeaderSize + 3);
   CHECK(encode(Header{}, sampleFt(), small) == 0);
+  // A video fragment needs room for its data too.
+  std::vector<uint8_t> fixed_only(kHeaderSize + kVideoFragmentFixedSize + 299);
+  CHECK(encode(Header{}, sampleVideo(), fixed_only) == 0);
+  fixed_only.push_back(0);
+  CHECK(encode(Header{}, sampleVideo(), fixed_only) == fixed_only.size());
+}
+
+TEST_CASE("a video fragment carries a variable payload, copied in and viewed out") {
+  CHECK(typeOf(sampleVideo()) == MsgType::kVideoFragment);
+  CHECK(payloadSize(MsgType::kVideoFragment) == kVideoFragmentFixedSize);
+  CHECK(kMaxVideoFragmentData == 1416);
+
+  const auto b = encoded(sampleVideo(), 42, 99);
+  REQUIRE(b.size() == kHeaderSize + kVideoFragmentFixedSize + 300);
+  CHECK(b[5] == 16);
+  CHECK(b[12] == static_cast<uint8_t>((kVideoFragmentFixedSize + 300) & 0xFF));  // payload length
+  CHECK(b[13] == static_cast<uint8_t>((kVideoFragmentFixedSize + 300) >> 8));
+  CHECK(b[kVfFrameId] == 0x0D);  // little-endian frame id
+  CHECK(b[kVfFrameId + 3] == 0xCA);
+  CHECK(b[kVfIndex] == 2);
+  CHECK(b[kVfCount] == 5);
+  CHECK(b[kVfOffset] == (600 & 0xFF));
+  CHECK(b[kVfOffset + 1] == (600 >> 8));
+  CHECK(b[kVfCodec] == 1);
+  CHECK(b[kVfQuality] == 85);
+  CHECK(b[kVfReserved] == 0);
+  CHECK(b[kVfReserved + 1] == 0);
+  CHECK(std::equal(sampleVideoData().begin(), sampleVideoData().end(),
+                   b.begin() + static_cast<std::ptrdiff_t>(kHeaderSize + kVideoFragmentFixedSize)));
+
+  Message m;
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  CHECK(m.header.type == MsgType::kVideoFragment);
+  CHECK(m.header.seq == 42);
+  CHECK(m.header.sender_ns == 99);
+  const auto& v = std::get<VideoFragmentMsg>(m.payload);
+  const VideoFragmentMsg s = sampleVideo();
+  CHECK(v.frame_id == s.frame_id);
+  CHECK(v.fragment_index == s.fragment_index);
+  CHECK(v.fragment_count == s.fragment_count);
+  CHECK(v.capture_ns == s.capture_ns);
+  CHECK(v.frame_bytes == s.frame_bytes);
+  CHECK(v.offset == s.offset);
+  CHECK(v.width == s.width);
+  CHECK(v.height == s.height);
+  CHECK(v.codec == VideoCodec::kJpeg);
+  CHECK(v.quality == s.quality);
+  // No copy: the data views the datagram itself.
+  CHECK(v.data.data() == b.data() + kHeaderSize + kVideoFragmentFixedSize);
+  CHECK(v.data.size() == 300);
+
+  SUBCASE("no data (an empty frame) and the largest fragment") {
+    VideoFragmentMsg e = sampleVideo();
+    e.fragment_index = 0;
+    e.fragment_count = 1;
+    e.frame_bytes = 0;
+    e.offset = 0;
+    e.data = {};
+    const auto eb = encoded(e);
+    CHECK(eb.size() == kHeaderSize + kVideoFragmentFixedSize);
+    REQUIRE(decode(eb, m) == DecodeError::kOk);
+    CHECK(std::get<VideoFragmentMsg>(m.payload).data.empty());
+
+    const std::vector<uint8_t> big(kMaxVideoFragmentData, 0x5A);
+    VideoFragmentMsg l = sampleVideo();
+    l.frame_bytes = 100'000;
+    l.data = big;
+    const auto lb = encoded(l);
+    CHECK(lb.size() == kMaxDatagram);
+    REQUIRE(decode(lb, m) == DecodeError::kOk);
+    CHECK(std::get<VideoFragmentMsg>(m.payload).data.size() == kMaxVideoFragmentData);
+    // One byte more does not fit a datagram: encode refuses it.
+    const std::vector<uint8_t> too_big(kMaxVideoFragmentData + 1, 0x5A);
+    l.data = too_big;
+    std::vector<uint8_t> buf(4 * kMaxDatagram);
+    CHECK(encode(Header{}, l, buf) == 0);
+  }
+}
+
+TEST_CASE("malformed video fragments are rejected with their reasons") {
+  const auto good = encoded(sampleVideo());
+  REQUIRE(decodeBytes(good) == DecodeError::kOk);
+  SUBCASE("payload shorter than the fixed part") {
+    // A 16-byte payload (a ping's) labelled as a video fragment, lengths consistent.
+    auto b = encoded(ClockPingMsg{1, 2});
+    b[5] = static_cast<uint8_t>(MsgType::kVideoFragment);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    std::vector<uint8_t> header_only(good.begin(), good.begin() + kHeaderSize);
+    header_only[12] = 0;
+    header_only[13] = 0;
+    CHECK(decodeBytes(header_only) == DecodeError::kBadPayloadSize);
+  }
+  SUBCASE("length field against datagram size") {
+    auto b = good;
+    b.pop_back();
+    CHECK(decodeBytes(b) == DecodeError::kLengthMismatch);
+    b = good;
+    b.push_back(1);
+    CHECK(decodeBytes(b) == DecodeError::kLengthMismatch);
+  }
+  SUBCASE("fragment index and count") {
+    auto b = good;
+    putU16(b, kVfIndex, 5);  // == count
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    putU16(b, kVfIndex, 0xFFFF);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    b = good;
+    putU16(b, kVfIndex, 0);
+    putU16(b, kVfCount, 0);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+  }
+  SUBCASE("data outside the frame") {
+    auto b = good;
+    putU32(b, kVfOffset, 1001);  // 1001 + 300 > 1300
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    putU32(b, kVfOffset, 1000);  // ends exactly at the frame's end
+    CHECK(decodeBytes(b) == DecodeError::kOk);
+    putU32(b, kVfOffset, 0xFFFFFFF0u);  // would wrap in 32 bits
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    b = good;
+    putU32(b, kVfFrameBytes, 299);  // shorter than this fragment alone
+    putU32(b, kVfOffset, 0);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+  }
+  SUBCASE("frame larger than kMaxFrameBytes") {
+    auto b = good;
+    putU32(b, kVfFrameBytes, kMaxFrameBytes);
+    CHECK(decodeBytes(b) == DecodeError::kOk);
+    putU32(b, kVfFrameBytes, kMaxFrameBytes + 1);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    putU32(b, kVfFrameBytes, 0xFFFFFFFFu);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+  }
+  SUBCASE("zero width or height") {
+    auto b = good;
+    putU16(b, kVfWidth, 0);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    b = good;
+    putU16(b, kVfHeight, 0);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+  }
+  SUBCASE("unknown codec") {
+    auto b = good;
+    for (const int c : {0, 2, 255}) {
+      b[kVfCodec] = static_cast<uint8_t>(c);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+  }
+  SUBCASE("reserved bits") {
+    auto b = good;
+    b[kVfReserved + 1] = 0x80;
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    b = good;
+    b[6] = 1;  // header flags
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+  }
 }
 
 TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
@@ -129,7 +335,7 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
     b[5] = 200;
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
-    b[5] = static_cast<uint8_t>(MsgType::kVideoFragment);
+    b[5] = static_cast<uint8_t>(MsgType::kCameraControl);
     CHECK(decodeBytes(b) == DecodeError::kUnsupportedType);
   }
   SUBCASE("flags and reserved bits") {
@@ -138,6 +344,19 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
     CHECK(decodeBytes(b) == DecodeError::kBadFlags);
     b = good;
     b[15] = 1;
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    // Reserved padding inside payloads must be zero too.
+    b = encoded(sampleFt());
+    b.back() = 1;  // last of the FT sample's 7 pad bytes
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    b = encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}});
+    b[kHeaderSize + 2] = 1;
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    b = encoded(ClockPingMsg{1, 2});
+    b[kHeaderSize + 5] = 1;
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    b = encoded(ClockPongMsg{1, 2, 3, 4});
+    b[kHeaderSize + 7] = 1;
     CHECK(decodeBytes(b) == DecodeError::kBadFlags);
   }
   SUBCASE("length field against datagram size") {
@@ -182,9 +401,9 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
 
 TEST_CASE("random and mutated input never reads out of bounds and is always classified") {
   std::mt19937_64 rng(1234);
-  const std::vector<std::vector<uint8_t>> seeds = {encoded(sampleCommand()), encoded(sampleFt()),
-                                                   encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
-                                                   encoded(ClockPongMsg{1, 2, 3, 4})};
+  const std::vector<std::vector<uint8_t>> seeds = {
+      encoded(sampleCommand()), encoded(sampleFt()), encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
+      encoded(ClockPongMsg{1, 2, 3, 4}), encoded(sampleVideo())};
   RejectCounters counts;
   for (int i = 0; i < 200000; ++i) {
     std::vector<uint8_t> b = seeds[static_cast<size_t>(i) % seeds.size()];
@@ -205,6 +424,13 @@ TEST_CASE("random and mutated input never reads out of bounds and is always clas
     Message m;
     const DecodeError e = decode(std::span<const uint8_t>(exact.get(), b.size()), m);
     REQUIRE(static_cast<size_t>(e) < kDecodeErrorCount);
+    if (const auto* v = std::get_if<VideoFragmentMsg>(&m.payload); v && e == DecodeError::kOk) {
+      // A decoded fragment's data lies inside the datagram and inside its frame.
+      REQUIRE(v->data.data() >= exact.get());
+      REQUIRE(v->data.data() + v->data.size() == exact.get() + b.size());
+      REQUIRE(uint64_t{v->offset} + v->data.size() <= v->frame_bytes);
+      REQUIRE(v->fragment_index < v->fragment_count);
+    }
     counts.count(e);
   }
   CHECK(counts.total() > 100000);           // most mutations are caught

@@ -1,6 +1,7 @@
 // The tele wire protocol, version 1: explicit little-endian binary messages in UDP datagrams.
 //
-// Every datagram is one message: a 24-byte header, then a payload whose size is fixed per type.
+// Every datagram is one message: a 24-byte header, then a payload whose size is fixed per type,
+// except kVideoFragment: a fixed 32-byte fragment header followed by the fragment's bytes.
 //
 //   offset size  field
 //        0    4  magic 'T','E','L','E'
@@ -12,6 +13,23 @@
 //       14    2  reserved (0)
 //       16    8  sender timestamp: ns on the sender's monotonic clock
 //       24       payload
+//
+// kVideoFragment payload (a slice of one encoded camera frame, slave -> master, on its own
+// socket; see video_fragmenter.hpp and frame_reassembly.hpp):
+//
+//   offset size  field
+//        0    4  frame id
+//        4    2  fragment index (< fragment count)
+//        6    2  fragment count (>= 1)
+//        8    8  capture time: ns on the slave's clock
+//       16    4  frame bytes: size of the whole encoded frame (<= kMaxFrameBytes)
+//       20    4  offset of this fragment's bytes in the frame
+//       24    2  width (px, > 0)
+//       26    2  height (px, > 0)
+//       28    1  codec (VideoCodec; 1 = JPEG)
+//       29    1  quality (encoder setting, 0..255, not checked)
+//       30    2  reserved (0)
+//       32       fragment bytes, to the end of the datagram (offset + size <= frame bytes)
 //
 // Decoding is hostile-input safe: every read is bounds-checked, and each rejected datagram gets
 // one DecodeError reason, which receivers count (RejectCounters) and report in their metrics.
@@ -39,15 +57,22 @@ inline constexpr size_t kHeaderSize = 24;
 inline constexpr size_t kMaxDatagram = 1472;
 // Largest hand position accepted in a command (m from the base); beyond is an attack or a bug.
 inline constexpr double kMaxCommandRange_m = 5.0;
+// Size of the fixed part of a kVideoFragment payload; the fragment's bytes follow it.
+inline constexpr size_t kVideoFragmentFixedSize = 32;
+// Most frame bytes one kVideoFragment datagram can carry (1416).
+inline constexpr size_t kMaxVideoFragmentData =
+    kMaxDatagram - kHeaderSize - kVideoFragmentFixedSize;
+// Largest encoded video frame the protocol describes (16 MiB); larger frame_bytes are rejected.
+inline constexpr uint32_t kMaxFrameBytes = 16u << 20;
 
 enum class MsgType : uint8_t {
-  kCommand = 1,    // master -> slave: hand target and buttons
-  kFtSample = 2,   // slave -> master: one force-torque sample, stamped at sensing time
-  kHeartbeat = 3,  // both ways: liveness and role
-  kClockPing = 4,  // master -> slave: clock-sync request (t1)
-  kClockPong = 5,  // slave -> master: clock-sync reply (t1, t2, t3)
+  kCommand = 1,         // master -> slave: hand target and buttons
+  kFtSample = 2,        // slave -> master: one force-torque sample, stamped at sensing time
+  kHeartbeat = 3,       // both ways: liveness and role
+  kClockPing = 4,       // master -> slave: clock-sync request (t1)
+  kClockPong = 5,       // slave -> master: clock-sync reply (t1, t2, t3)
+  kVideoFragment = 16,  // slave -> master: a slice of one encoded camera frame
   // Reserved for later protocol versions; rejected as kUnsupportedType by version 1.
-  kVideoFragment = 16,
   kCameraControl = 17,
   kCameraState = 18,
   kMotionReport = 19,
@@ -92,7 +117,27 @@ struct ClockPongMsg {
   int64_t t3_ns = 0;  // slave clock, pong sent
 };
 
-using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg>;
+enum class VideoCodec : uint8_t { kJpeg = 1 };
+
+// One fragment of an encoded video frame. `data` is not owned: encode() copies it into the
+// datagram; decode() points it into the datagram it decoded (valid as long as those bytes are).
+struct VideoFragmentMsg {
+  uint32_t frame_id = 0;
+  uint16_t fragment_index = 0;  // 0 .. fragment_count - 1
+  uint16_t fragment_count = 1;
+  int64_t capture_ns = 0;    // slave clock, when the frame was captured
+  uint32_t frame_bytes = 0;  // size of the whole encoded frame
+  uint32_t offset = 0;       // where `data` goes in the frame
+  uint16_t width = 0;        // px
+  uint16_t height = 0;       // px
+  VideoCodec codec = VideoCodec::kJpeg;
+  uint8_t quality = 0;  // encoder quality setting, carried as is
+  std::span<const uint8_t> data;
+};
+
+// New alternatives are appended, so that the index of each existing one stays.
+using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
+                             VideoFragmentMsg>;
 
 struct Message {
   Header header;
@@ -121,18 +166,23 @@ inline constexpr size_t kDecodeErrorCount = static_cast<size_t>(DecodeError::kCo
 // Stable snake_case name of a reason, as used in metrics ("truncated", "bad_magic", ...).
 const char* decodeErrorName(DecodeError e) noexcept;
 
-// Decodes one datagram into `out`. Never reads outside `in`. Real-time safe.
+// Decodes one datagram into `out`. Never reads outside `in`. A decoded VideoFragmentMsg's data
+// points into `in`. Real-time safe.
 [[nodiscard]] DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept;
 
 // The message type that carries `p`.
 MsgType typeOf(const Payload& p) noexcept;
 
-// Encodes one message into `out` (at least kHeaderSize + payload bytes); returns the size
-// written, or 0 when `out` is too small. The type written is typeOf(p); h.type is not used.
-// Real-time safe.
+// Encodes one message into `out` (at least kHeaderSize + payload bytes, for a VideoFragmentMsg
+// the fixed part plus its data, which is copied and must not overlap `out`); returns the size
+// written, or 0 when `out` is too small or the datagram would exceed kMaxDatagram. Field values
+// are not checked (a bad VideoFragmentMsg encodes but will not decode). The type written is
+// typeOf(p); h.type is not used. Real-time safe.
 size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcept;
 
-// Payload size of each type, 0 for types version 1 does not carry.
+// Payload size of each type, 0 for types version 1 does not carry. For kVideoFragment it is the
+// fixed part (kVideoFragmentFixedSize): decode() requires payload length >= it (and, as for every
+// type, == datagram size - kHeaderSize).
 size_t payloadSize(MsgType t) noexcept;
 
 // Per-reason counters of rejected datagrams; one writer thread, any reader.
