@@ -21,3 +21,8 @@ target_link_libraries(codec_bench PRIVATE tele::net benchmark::benchmark tele_op
 add_executable(tele-ft-bench ft_path_bench.cpp)
 target_link_libraries(tele-ft-bench PRIVATE tele::config CLI11::CLI11 tele_options)
 add_dependencies(tele-ft-bench tele-demo tele-master tele-slave tele-link tele-bare-loop)
+
+# Simulated camera and JPEG codec per frame: render, encode, decode, bytes and compression rate.
+add_executable(camera_bench video/camera_bench.cpp)
+target_link_libraries(camera_bench PRIVATE tele::drivers tele::video benchmark::benchmark
+                                           tele_options)

@@ -31,8 +31,11 @@ tele_add_test(test_threads
   LIBS tele::threads tele_rt_guard LABELS threaded)
 tele_add_test(test_drivers
   SOURCES drivers/test_kinematics.cpp drivers/test_sim_arm.cpp drivers/test_sim_fts.cpp
-          drivers/test_scripted_operator.cpp
-  LIBS tele::drivers)
+          drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
+  LIBS tele::drivers tele_rt_guard)
+tele_add_test(test_video
+  SOURCES video/test_jpeg.cpp video/test_frame_pool.cpp
+  LIBS tele::video tele::drivers tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
           net/test_video_fragments.cpp

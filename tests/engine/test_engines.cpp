@@ -183,7 +183,10 @@ TEST_CASE("a second sender cannot steer the arm while the master is alive") {
 TEST_CASE("when the slave goes silent the force fades out and the mapping re-anchors") {
   // A sensor bias the slave does not tare away gives a steady force to fade.
   Session s(directProfile({"fts.tare_samples=0", "fts.bias_N=[0, 0, 8]"}));
-  REQUIRE(waitFor([&] { return s.master->status().force_N > 1.0; }, 20.0));
+  // Commands flowing means the mapping has anchored to the slave's reported pose.
+  REQUIRE(waitFor(
+      [&] { return s.master->status().force_N > 1.0 && s.slave.status().commands_received > 100; },
+      20.0));
   s.slave.stop();
   REQUIRE(waitFor([&] { return s.master->status().force_N == 0.0; }, 5.0));
   CHECK(s.master->status().link_state == "down");
