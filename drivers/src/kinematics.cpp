@@ -26,20 +26,6 @@ constexpr double kWristSingular = 1e-6;
 // Largest position error (m) of an accepted IK solution; a guard against degenerate branches.
 constexpr double kIkCheckTol = 1e-6;
 
-Mat3 rotZ(double a) noexcept {
-  const double c = std::cos(a), s = std::sin(a);
-  Mat3 R;
-  R << c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0;
-  return R;
-}
-
-Mat3 rotY(double a) noexcept {
-  const double c = std::cos(a), s = std::sin(a);
-  Mat3 R;
-  R << c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c;
-  return R;
-}
-
 // Flange orientation and wrist-centre position for joint angles q. Real-time safe.
 void flangeFrame(const ArmGeometry& g, const JointVector& q, Mat3& R_base_flange,
                  Vec3& p_wrist_base) noexcept {

@@ -306,20 +306,6 @@ const Textures& sharedTextures() {
 // ---------------------------------------------------------------------------------------------
 // Geometry helpers.
 
-Mat3 rotZ(double a) noexcept {
-  const double c = std::cos(a), s = std::sin(a);
-  Mat3 R;
-  R << c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0;
-  return R;
-}
-
-Mat3 rotY(double a) noexcept {
-  const double c = std::cos(a), s = std::sin(a);
-  Mat3 R;
-  R << c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c;
-  return R;
-}
-
 double wrapPi(double a) noexcept {
   return std::remainder(a, 2.0 * kPi);
 }

@@ -11,8 +11,10 @@
 #include "tele/engine/slave_engine.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/net/wire.hpp"
+#include "wait_for.hpp"
 
 using namespace tele;
+using tele::test::waitFor;
 
 namespace {
 
@@ -21,17 +23,6 @@ Profile directProfile(std::vector<std::string> extra = {}) {
                                    "realtime.lock_memory=false"};
   sets.insert(sets.end(), extra.begin(), extra.end());
   return loadProfile("default", sets);
-}
-
-// Waits (bounded) until `pred` holds.
-template <typename P>
-bool waitFor(P pred, double timeout_s) {
-  const int64_t end = nowNs() + sToNs(timeout_s);
-  while (nowNs() < end) {
-    if (pred()) return true;
-    std::this_thread::sleep_for(std::chrono::milliseconds(10));
-  }
-  return pred();
 }
 
 // Master and slave in this process, joined directly over loopback.

@@ -1,5 +1,7 @@
 #include <doctest/doctest.h>
+
 #include <sched.h>
+#include "wait_for.hpp"
 
 #include <atomic>
 #include <chrono>
@@ -24,18 +26,7 @@ using tele::PeriodicThread;
 using tele::RealtimeConfig;
 using tele::TickInfo;
 
-constexpr int64_t kTimeoutNs = 120 * tele::kNsPerS;
-
-// Polls `done` until it holds or the timeout passes; returns its last value.
-template <typename Pred>
-bool waitFor(Pred done, int64_t timeout_ns = kTimeoutNs) {
-  const int64_t deadline = tele::nowNs() + timeout_ns;
-  while (!done()) {
-    if (tele::nowNs() > deadline) return done();
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  return true;
-}
+using tele::test::waitFor;
 
 // Tick records kept in storage allocated before the loop starts; read after stop().
 struct Recorder {

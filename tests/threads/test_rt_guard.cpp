@@ -21,6 +21,7 @@
 #include "tele/threads/periodic_thread.hpp"
 #include "tele/threads/rt_log.hpp"
 #include "tele/threads/spsc_ring.hpp"
+#include "wait_for.hpp"
 
 namespace {
 
@@ -34,15 +35,7 @@ inline void escape(void* p) {
   asm volatile("" : : "g"(p) : "memory");
 }
 
-template <typename Pred>
-bool waitFor(Pred done, int64_t timeout_ns = 120 * tele::kNsPerS) {
-  const int64_t deadline = tele::nowNs() + timeout_ns;
-  while (!done()) {
-    if (tele::nowNs() > deadline) return done();
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  return true;
-}
+using tele::test::waitFor;
 
 struct Link {
   uint64_t index = 0;

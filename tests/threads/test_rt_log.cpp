@@ -1,6 +1,8 @@
 #include <doctest/doctest.h>
+
 #include <spdlog/sinks/ringbuffer_sink.h>
 #include <spdlog/spdlog.h>
+#include "wait_for.hpp"
 
 #include <chrono>
 #include <memory>
@@ -46,15 +48,7 @@ class CapturedLog {
   std::shared_ptr<spdlog::logger> previous_;
 };
 
-template <typename Pred>
-bool waitFor(Pred done, int64_t timeout_ns = 120 * tele::kNsPerS) {
-  const int64_t deadline = tele::nowNs() + timeout_ns;
-  while (!done()) {
-    if (tele::nowNs() > deadline) return done();
-    std::this_thread::sleep_for(std::chrono::milliseconds(1));
-  }
-  return true;
-}
+using tele::test::waitFor;
 
 }  // namespace
 

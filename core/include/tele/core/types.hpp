@@ -7,6 +7,7 @@
 
 #include <Eigen/Geometry>
 #include <array>
+#include <cmath>
 #include <cstdint>
 
 namespace tele {
@@ -26,6 +27,20 @@ struct Wrench {
   Vec3 force_N = Vec3::Zero();
   Vec3 torque_Nm = Vec3::Zero();
 };
+
+// Rotation matrices about the z and y axes by `a` rad. Real-time safe.
+inline Mat3 rotZ(double a) noexcept {
+  const double c = std::cos(a), s = std::sin(a);
+  Mat3 R;
+  R << c, -s, 0.0, s, c, 0.0, 0.0, 0.0, 1.0;
+  return R;
+}
+inline Mat3 rotY(double a) noexcept {
+  const double c = std::cos(a), s = std::sin(a);
+  Mat3 R;
+  R << c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c;
+  return R;
+}
 
 inline constexpr int kArmJoints = 6;
 using JointVector = Eigen::Matrix<double, kArmJoints, 1>;
