@@ -73,8 +73,10 @@ class RtLogDrain {
 
   void add(RtLog& log) { logs_.push_back(&log); }  // before start()
   void start();
-  void stop();       // drains what is left, then joins
-  void drainOnce();  // writes every pending record now (any non-real-time thread)
+  void stop();  // joins, then drains what is left
+  // Writes every pending record now. The one consumer of the rings: call it only while the drain
+  // thread is not running (stop() does, for what is left).
+  void drainOnce();
 
  private:
   std::vector<RtLog*> logs_;
