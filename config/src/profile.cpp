@@ -226,6 +226,9 @@ const std::vector<KeyDef>& schema() {
     k.push_back(boolean(
         "realtime.lock_memory", [](Profile & p) -> auto& { return p.realtime.lock_memory; }));
     k.push_back(integer(
+        "realtime.cpu_dma_latency_us", -1, 100000,
+        [](Profile & p) -> auto& { return p.realtime.cpu_dma_latency_us; }));
+    k.push_back(integer(
         "realtime.haptic_priority", 0, 99,
         [](Profile & p) -> auto& { return p.realtime.haptic_priority; }));
     k.push_back(integer(

@@ -264,6 +264,7 @@ struct MasterEngine::Impl {
   RtLog rtlog;
   RtLogDrain drain;
   bool memory_locked = false;
+  std::unique_ptr<CpuLatencyRequest> cpu_latency;
   bool started = false;
   int64_t t_start_ns = 0;
   int64_t t_stop_ns = 0;
@@ -340,6 +341,10 @@ void MasterEngine::start() {
   m.channel = std::make_unique<net::UdpChannel>(m.io, p.net.master_host, p.net.master_control_port,
                                                 "master control");
   if (p.realtime.lock_memory) m.memory_locked = lockProcessMemory(p.realtime.enforce);
+  if (p.realtime.cpu_dma_latency_us >= 0) {
+    m.cpu_latency =
+        std::make_unique<CpuLatencyRequest>(p.realtime.cpu_dma_latency_us, p.realtime.enforce);
+  }
   m.dev.open();
 
   // Network-receive thread: real-time set-up first, reporting failure back here.
@@ -482,7 +487,8 @@ nlohmann::json MasterEngine::metrics() const {
     j["haptic_wake_latency_us"] = histogramJson(m.haptic->wakeLatencyNs().snapshot(), 1e3);
     j["haptic_ticks"] = m.haptic->ticks();
     j["haptic_missed_deadlines"] = m.haptic->missedDeadlines();
-    j["realtime"] = detail::realtimeJson(*m.haptic, m.memory_locked);
+    j["realtime"] = detail::realtimeJson(*m.haptic, m.memory_locked,
+                                         m.cpu_latency != nullptr && m.cpu_latency->active());
   }
   return j;
 }

@@ -61,10 +61,12 @@ inline RealtimeConfig rtConfig(const Profile& p, const std::string& name, int pr
   return RealtimeConfig{name, priority, cpus, p.realtime.enforce};
 }
 
-inline nlohmann::json realtimeJson(const PeriodicThread& t, bool memory_locked) {
+inline nlohmann::json realtimeJson(const PeriodicThread& t, bool memory_locked,
+                                   bool cpu_latency_held) {
   return {{"fifo", t.outcome().fifo},
           {"affinity", t.outcome().affinity},
           {"memory_locked", memory_locked},
+          {"cpu_latency_request", cpu_latency_held},
           {"warning", t.outcome().warning}};
 }
 

@@ -195,6 +195,7 @@ struct SlaveEngine::Impl {
   std::thread net_thread;
   std::unique_ptr<PeriodicThread> control;
   bool memory_locked = false;
+  std::unique_ptr<CpuLatencyRequest> cpu_latency;
   bool started = false;
   int64_t t_start_ns = 0;
   int64_t t_stop_ns = 0;
@@ -252,6 +253,10 @@ void SlaveEngine::start() {
   s.channel = std::make_unique<net::UdpChannel>(s.io, p.net.slave_host, p.net.slave_control_port,
                                                 "slave control");
   if (p.realtime.lock_memory) s.memory_locked = lockProcessMemory(p.realtime.enforce);
+  if (p.realtime.cpu_dma_latency_us >= 0) {
+    s.cpu_latency =
+        std::make_unique<CpuLatencyRequest>(p.realtime.cpu_dma_latency_us, p.realtime.enforce);
+  }
   s.arm.open();
   try {
     s.fts.open();
@@ -369,7 +374,8 @@ nlohmann::json SlaveEngine::metrics() const {
     j["control_wake_latency_us"] = histogramJson(s.control->wakeLatencyNs().snapshot(), 1e3);
     j["control_ticks"] = s.control->ticks();
     j["control_missed_deadlines"] = s.control->missedDeadlines();
-    j["realtime"] = detail::realtimeJson(*s.control, s.memory_locked);
+    j["realtime"] = detail::realtimeJson(*s.control, s.memory_locked,
+                                         s.cpu_latency != nullptr && s.cpu_latency->active());
   }
   return j;
 }

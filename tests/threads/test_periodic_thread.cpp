@@ -1,4 +1,5 @@
 #include <doctest/doctest.h>
+#include <unistd.h>
 
 #include <sched.h>
 #include "wait_for.hpp"
@@ -256,5 +257,14 @@ TEST_CASE("parseCpuList") {
     FAIL("no exception");
   } catch (const tele::ConfigError& e) {
     CHECK(std::string(e.what()).find("haptic.cpus") != std::string::npos);
+  }
+}
+
+TEST_CASE("a CPU latency request is held while it lives, or refused without stopping us") {
+  tele::CpuLatencyRequest req(0, false);
+  if (access("/dev/cpu_dma_latency", W_OK) == 0) {
+    CHECK(req.active());
+  } else {
+    CHECK_FALSE(req.active());
   }
 }

@@ -1,10 +1,12 @@
 #include "tele/threads/realtime.hpp"
 
+#include <fcntl.h>
 #include <pthread.h>
 #include <sched.h>
 #include <spdlog/spdlog.h>
 #include <sys/mman.h>
 #include <sys/prctl.h>
+#include <unistd.h>
 
 #include <cerrno>
 #include <cstring>
@@ -74,6 +76,26 @@ bool lockProcessMemory(bool enforce) {
   if (enforce) throw RealtimeError(why);
   spdlog::warn("{}; memory may page", why);
   return false;
+}
+
+CpuLatencyRequest::CpuLatencyRequest(int us, bool enforce) {
+  // The request holds while the descriptor stays open.
+  fd_ = ::open("/dev/cpu_dma_latency", O_WRONLY | O_CLOEXEC);
+  const int32_t value = us;
+  if (fd_ >= 0 && ::write(fd_, &value, sizeof value) != static_cast<ssize_t>(sizeof value)) {
+    ::close(fd_);
+    fd_ = -1;
+  }
+  if (fd_ < 0) {
+    const std::string why =
+        std::string("CPU latency request (/dev/cpu_dma_latency) refused: ") + std::strerror(errno);
+    if (enforce) throw RealtimeError(why);
+    spdlog::warn("{}; CPUs may enter deep idle states", why);
+  }
+}
+
+CpuLatencyRequest::~CpuLatencyRequest() {
+  if (fd_ >= 0) ::close(fd_);
 }
 
 void prefaultStack(size_t bytes) {

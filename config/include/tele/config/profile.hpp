@@ -60,6 +60,7 @@ struct NetConfig {
 struct RealtimeSettings {
   bool enforce = false;  // a refused priority, affinity or mlockall is fatal
   bool lock_memory = true;
+  int cpu_dma_latency_us = 0;    // PM QoS limit on CPU idle exit latency; -1: no request
   int haptic_priority = 80;      // master haptic loop, SCHED_FIFO
   int control_priority = 80;     // slave control loop
   int receive_priority = 60;     // network-receive threads

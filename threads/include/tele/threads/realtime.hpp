@@ -34,6 +34,22 @@ RealtimeOutcome applyRealtime(const RealtimeConfig& cfg);
 // not enforced; throws tele::RealtimeError when refused and enforced.
 bool lockProcessMemory(bool enforce);
 
+// Keeps the CPUs out of idle states whose exit latency exceeds `us` µs (the kernel's PM QoS
+// request, /dev/cpu_dma_latency) for as long as the object lives, as cyclictest does. On a VM
+// whose guest idles by halting, this is what keeps a 1 kHz loop's wake latency low. Refused
+// (no device, no permission): logged, or tele::RealtimeError when `enforce`.
+class CpuLatencyRequest {
+ public:
+  CpuLatencyRequest(int us, bool enforce);
+  ~CpuLatencyRequest();
+  CpuLatencyRequest(const CpuLatencyRequest&) = delete;
+  CpuLatencyRequest& operator=(const CpuLatencyRequest&) = delete;
+  [[nodiscard]] bool active() const noexcept { return fd_ >= 0; }
+
+ private:
+  int fd_ = -1;
+};
+
 // Touches `bytes` of stack so the loop never page-faults on it.
 void prefaultStack(size_t bytes = 256 * 1024);
 
