@@ -72,7 +72,7 @@ int main(int argc, char** argv) {
     fs::create_directories(dir);
     const fs::path bin = fs::read_symlink("/proc/self/exe").parent_path();
     std::vector<std::string> common = {"--profile", args.profile};
-    for (const auto& s : args.sets) {
+    for (const auto& s : args.overrides()) {
       common.push_back("--set");
       common.push_back(s);
     }
@@ -186,7 +186,23 @@ int main(int argc, char** argv) {
               << "Wake latency p99: haptic " << fixed(m["haptic_wake_latency_us"]["p99"], 1)
               << " us, slave control " << fixed(s["control_wake_latency_us"]["p99"], 1) << " us\n"
               << "Rejected datagrams: master " << m["rejected"]["total"] << ", slave "
-              << s["rejected"]["total"] << "\n"
+              << s["rejected"]["total"] << "\n";
+    if (m.contains("video")) {
+      const auto& v = m["video"];
+      std::cout << "Video " << v["width"] << "x" << v["height"] << " at " << fixed(v["fps"], 1)
+                << " fps, quality " << v["quality"] << ": sent " << s["frames_sent"] << ", decoded "
+                << m["frames_decoded"] << ", dropped " << m["frames_dropped"] << "; "
+                << fixed(m["jpeg_bytes_mean"].get<double>() / 1024.0, 1)
+                << " kB/frame (compression " << fixed(m["compression_rate"], 3) << ")\n"
+                << "  latency capture to composed p50 " << fixed(m["video_latency_ms"]["p50"], 2)
+                << " ms, p99 " << fixed(m["video_latency_ms"]["p99"], 2) << "; decode mean "
+                << fixed(m["decode_ms"]["mean"], 2) << " ms\n";
+    }
+    std::cout << "Threading " << m["threading"]["mode"].get<std::string>() << " (time slice "
+              << m["threading"]["time_slice_us"] << " us, CPUs \""
+              << m["threading"]["cpus"].get<std::string>() << "\"); master CPU "
+              << fixed(m["master_cpu_percent"], 1) << " %, slave CPU " << fixed(s["cpu_percent"], 1)
+              << " %\n"
               << "Metrics and logs: " << dir << "/{master,slave,link}.{json,log}" << std::endl;
     return worst;
   });

@@ -43,9 +43,15 @@ int main(int argc, char** argv) {
     cfg.channels.push_back(
         {"control", p.link.master_port,
          tele::net::resolvePeer(p.net.slave_host, p.net.slave_control_port, "slave")});
+    if (p.video.enabled) {
+      cfg.channels.push_back(
+          {"video", p.link.master_video_port,
+           tele::net::resolvePeer(p.net.slave_host, p.net.slave_video_port, "slave video")});
+    }
     tele::net::LinkRelay relay(cfg);
+    const std::vector<int> cpus = tele::effectiveCpus(p, "link");
     std::thread t([&] {
-      tele::applyRealtime({"tele-link", p.realtime.link_priority, {}, false});
+      tele::applyRealtime({"tele-link", p.link.priority, cpus, false});
       relay.run();
     });
     std::cout << "tele-link: ready, master side port " << relay.masterSidePort(0) << ", delay "

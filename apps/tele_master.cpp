@@ -38,7 +38,15 @@ int main(int argc, char** argv) {
                     << " ms (" << s.ft_samples << " samples) | force " << fixed(s.force_N, 2)
                     << " N | RTT "
                     << (s.clock_synced ? fixed(s.rtt_ms, 2) + " ms" : std::string("-"))
-                    << " | link " << s.link_state << " | lost " << s.ft_lost << std::endl;
+                    << " | link " << s.link_state << " | lost " << s.ft_lost << " | " << s.threading
+                    << " | video " << s.frames_decoded << " frames, latency "
+                    << fixed(s.video_latency_ms_p50, 1) << " ms"
+                    << (s.camera_valid ? " | camera pan " + fixed(s.camera.pan_rad * 57.29578, 1) +
+                                             " tilt " + fixed(s.camera.tilt_rad * 57.29578, 1) +
+                                             " fov " + fixed(s.camera.hfov_rad * 57.29578, 1) +
+                                             (s.camera.follow_hand ? " follow" : "")
+                                       : std::string())
+                    << std::endl;
         });
     engine.stop();
     const auto m = engine.metrics();

@@ -26,7 +26,7 @@ int main(int argc, char** argv) {
     }
     tele::configureLogging(p, "slave");
     tele::SimSlaveDevices dev(p);
-    tele::SlaveEngine engine(p, dev.arm, dev.fts);
+    tele::SlaveEngine engine(p, dev.mirrored, dev.fts, &dev.camera);
     engine.start();
     std::cout << "tele-slave: ready, control port " << engine.controlPort() << std::endl;
     tele::app::runUntilStopped(

@@ -4,7 +4,8 @@ add_library(tele_drivers STATIC
   src/sim_arm.cpp
   src/sim_fts.cpp
   src/scripted_operator.cpp
-  src/sim_camera.cpp)
+  src/sim_camera.cpp
+  src/arm_mirror.cpp)
 add_library(tele::drivers ALIAS tele_drivers)
 target_include_directories(tele_drivers PUBLIC include)
-target_link_libraries(tele_drivers PUBLIC tele::core PRIVATE tele_options)
+target_link_libraries(tele_drivers PUBLIC tele::core tele::threads PRIVATE tele_options)

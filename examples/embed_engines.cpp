@@ -46,15 +46,17 @@ int main() {
   try {
     // One profile for both engines: a direct loopback link (no emulator process), any free
     // port for the slave, the master told where it landed.
-    tele::Profile profile = tele::loadProfile(
-        "default",
-        {"link.enabled=false", "net.slave_control_port=0", "realtime.lock_memory=false"});
+    tele::Profile profile =
+        tele::loadProfile("default", {"link.enabled=false", "net.slave_control_port=0",
+                                      "net.slave_video_port=0", "realtime.lock_memory=false"});
 
     tele::SimSlaveDevices slave_devices(profile);
-    tele::SlaveEngine slave(profile, slave_devices.arm, slave_devices.fts);
+    tele::SlaveEngine slave(profile, slave_devices.mirrored, slave_devices.fts,
+                            &slave_devices.camera);
     slave.start();
 
     profile.net.slave_control_port = slave.controlPort();
+    profile.net.slave_video_port = slave.videoPort();
     CircleStylus stylus;
     tele::MasterEngine master(profile, stylus);
     master.start();
@@ -72,11 +74,14 @@ int main() {
     const auto sm = slave.metrics();
     std::cout << "master: " << m["ft_samples_received"] << " FT samples, delay p50 "
               << m["ft_delay_ms"]["p50"] << " ms; slave: " << sm["commands_received"]
-              << " commands, " << sm["arm"]["motions"] << " motions\n";
-    // The example doubles as a test: it must have moved the arm and carried force back.
+              << " commands, " << sm["arm"]["motions"] << " motions; video " << m["frames_decoded"]
+              << " frames decoded\n";
+    // The example doubles as a test: it must have moved the arm, carried force back and shown
+    // the camera.
     const bool ok = m["ft_samples_received"].get<uint64_t>() > 1000 &&
                     sm["commands_applied"].get<uint64_t>() > 100 &&
-                    sm["arm"]["motions"].get<uint64_t>() >= 1;
+                    sm["arm"]["motions"].get<uint64_t>() >= 1 &&
+                    m["frames_decoded"].get<uint64_t>() >= 5;
     return ok ? 0 : 1;
   } catch (const std::exception& e) {
     std::cerr << "embed_engines: " << e.what() << "\n";

@@ -26,3 +26,21 @@ add_dependencies(tele-ft-bench tele-demo tele-master tele-slave tele-link tele-b
 add_executable(camera_bench video/camera_bench.cpp)
 target_link_libraries(camera_bench PRIVATE tele::drivers tele::video benchmark::benchmark
                                            tele_options)
+
+# Latency sweep (the paper's Figures 8 and 9): tele-demo sessions over a grid of profile
+# settings, sweep.csv and two SVG figures. The grid, table and plot code is a library so that
+# tests/perf can test it.
+add_library(tele_sweep STATIC sweep/sweep_grid.cpp sweep/sweep_table.cpp sweep/svg_plot.cpp
+                              sweep/sweep_figures.cpp)
+target_include_directories(tele_sweep PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/sweep)
+target_link_libraries(tele_sweep PUBLIC tele::config nlohmann_json::nlohmann_json
+                                 PRIVATE tele_options)
+add_executable(tele-sweep sweep/tele_sweep.cpp)
+target_link_libraries(tele-sweep PRIVATE tele_sweep tele_options)
+add_dependencies(tele-sweep tele-demo tele-master tele-slave tele-link)
+
+# Master-side JPEG decode per frame: bare tjDecompress2 against JpegDecoder and SlicedJpegDecoder
+# (whole frame, and step() slices of 500 and 100 us), with the ratios to the bare call.
+add_executable(decode_bench video/decode_bench.cpp)
+target_link_libraries(decode_bench PRIVATE tele::video tele::drivers ${TELE_TURBOJPEG_LIBRARY}
+                                           benchmark::benchmark tele_options)

@@ -70,7 +70,7 @@ int main(int argc, char** argv) {
       for (const auto& s : sets) demo += " --set " + quoteArg(s);
       const std::string bare = quoteArg((bin / "tele-bare-loop").string()) + " --duration " +
                                std::to_string(duration_s + 1.0) + " --priority " +
-                               std::to_string(p.realtime.haptic_priority) + " --json " +
+                               std::to_string(p.threading.haptic_priority) + " --json " +
                                quoteArg((dir / "bare.json").string());
       // Both at once: the baseline sees the same machine load as the haptic thread.
       int demo_rc = 0;

@@ -32,9 +32,10 @@ tele_add_test(test_threads
 tele_add_test(test_drivers
   SOURCES drivers/test_kinematics.cpp drivers/test_sim_arm.cpp drivers/test_sim_fts.cpp
           drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
+          drivers/test_arm_mirror.cpp
   LIBS tele::drivers tele_rt_guard)
 tele_add_test(test_video
-  SOURCES video/test_jpeg.cpp video/test_frame_pool.cpp
+  SOURCES video/test_jpeg.cpp video/test_frame_pool.cpp video/test_sliced_jpeg_decoder.cpp
   LIBS tele::video tele::drivers tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
@@ -52,3 +53,23 @@ tele_add_test(test_integration
 target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
 add_dependencies(test_integration tele-demo tele-master tele-slave tele-link)
 set_tests_properties(test_integration PROPERTIES TIMEOUT 300)
+
+# tele-sweep (perf/sweep): grid expansion, table and CSV, SVG figures. Built from the sources
+# rather than the perf library, so that the sanitizer builds (TELE_BUILD_PERF=OFF) test them too.
+set(TELE_SWEEP_SRC ${PROJECT_SOURCE_DIR}/perf/sweep)
+tele_add_test(test_perf
+  SOURCES perf/test_sweep_grid.cpp perf/test_sweep_table.cpp perf/test_svg_plot.cpp
+          ${TELE_SWEEP_SRC}/sweep_grid.cpp ${TELE_SWEEP_SRC}/sweep_table.cpp
+          ${TELE_SWEEP_SRC}/svg_plot.cpp ${TELE_SWEEP_SRC}/sweep_figures.cpp
+  LIBS tele::config nlohmann_json::nlohmann_json)
+target_include_directories(test_perf PRIVATE ${TELE_SWEEP_SRC})
+# The real tele-sweep on a tiny grid (about 10 s), when the perf tools are built.
+if(TELE_BUILD_PERF)
+  tele_add_test(test_sweep_integration
+    SOURCES perf/test_tele_sweep.cpp
+    LIBS tele_sweep tele::net LABELS "threaded;integration")
+  target_compile_definitions(test_sweep_integration PRIVATE
+                             TELE_SWEEP_DIR="$<TARGET_FILE_DIR:tele-sweep>")
+  add_dependencies(test_sweep_integration tele-sweep tele-demo tele-master tele-slave tele-link)
+  set_tests_properties(test_sweep_integration PROPERTIES TIMEOUT 300)
+endif()

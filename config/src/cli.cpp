@@ -19,6 +19,9 @@ void addCommonOptions(CLI::App& app, CommonArgs& args) {
       ->check(CLI::Range(0.0, 1e7));
   app.add_option("--metrics-out", args.metrics_out, "Write metrics JSON here when stopping");
   app.add_flag("--print-profile", args.print_profile, "Print the resolved profile and exit");
+  app.add_option("--threading", args.threading,
+                 "The master's processing policy: single or multi (as --set threading.mode=...)")
+      ->check(CLI::IsMember({"single", "multi"}));
 }
 
 int runMain(int argc, char** argv, CLI::App& app, const std::function<int()>& body) {

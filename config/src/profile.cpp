@@ -21,9 +21,10 @@ extern const std::vector<std::pair<std::string, std::string>>& embeddedProfiles(
 
 namespace {
 
-using Value = std::variant<double, int64_t, bool, std::string, std::array<double, 3>>;
+using Value = std::variant<double, int64_t, bool, std::string, std::array<double, 3>,
+                           std::vector<std::string>>;
 
-enum class Kind { kDouble, kInt, kBool, kString, kVec3, kCpuList };
+enum class Kind { kDouble, kInt, kBool, kString, kVec3, kCpuList, kStringList };
 
 const char* kindName(Kind k) {
   switch (k) {
@@ -33,6 +34,7 @@ const char* kindName(Kind k) {
     case Kind::kString: return "a string";
     case Kind::kVec3: return "an array of three numbers";
     case Kind::kCpuList: return "a CPU list string such as \"0\" or \"0-1\"";
+    case Kind::kStringList: return "an array of strings";
   }
   return "?";
 }
@@ -138,6 +140,24 @@ KeyDef cpus(const std::string& key, F field) {
                 [field](const Profile& p) { return showCpus(field(const_cast<Profile&>(p))); }};
 }
 
+template <typename F>
+KeyDef strings(std::string key, F field) {
+  return KeyDef{
+      std::move(key),
+      Kind::kStringList,
+      0,
+      0,
+      {},
+      [field](Profile& p, const Value& v) { field(p) = std::get<std::vector<std::string>>(v); },
+      [field](const Profile& p) {
+        std::string s = "[";
+        for (const auto& e : field(const_cast<Profile&>(p))) {
+          s += (s.size() > 1 ? ", " : "") + quote(e);
+        }
+        return s + "]";
+      }};
+}
+
 // The link keys exist three times: [link] sets both directions, [link.to_slave] and
 // [link.to_master] one each.
 void addLinkDirectionKeys(std::vector<KeyDef>& s, const std::string& prefix, bool to_slave,
@@ -198,7 +218,14 @@ const std::vector<KeyDef>& schema() {
     k.push_back(integer(
         "link.master_port", 1, 65535, [](Profile & p) -> auto& { return p.link.master_port; }));
     k.push_back(integer(
+        "link.master_video_port", 1, 65535,
+        [](Profile & p) -> auto& { return p.link.master_video_port; }));
+    k.push_back(integer(
         "link.seed", 0, 9.007e15, [](Profile & p) -> auto& { return p.link.seed; }));
+    k.push_back(integer(
+        "link.priority", 0, 99, [](Profile & p) -> auto& { return p.link.priority; }));
+    k.push_back(cpus(
+        "link.cpus", [](Profile & p) -> auto& { return p.link.cpus; }));
     addLinkDirectionKeys(k, "link.", true, true);
     addLinkDirectionKeys(k, "link.to_slave.", true, false);
     addLinkDirectionKeys(k, "link.to_master.", false, true);
@@ -213,6 +240,12 @@ const std::vector<KeyDef>& schema() {
     k.push_back(integer(
         "net.master_control_port", 0, 65535,
         [](Profile & p) -> auto& { return p.net.master_control_port; }));
+    k.push_back(integer(
+        "net.slave_video_port", 0, 65535,
+        [](Profile & p) -> auto& { return p.net.slave_video_port; }));
+    k.push_back(integer(
+        "net.master_video_port", 0, 65535,
+        [](Profile & p) -> auto& { return p.net.master_video_port; }));
     k.push_back(num(
         "net.heartbeat_ms", 1, 10000, [](Profile & p) -> auto& { return p.net.heartbeat_ms; }));
     k.push_back(num(
@@ -228,22 +261,51 @@ const std::vector<KeyDef>& schema() {
     k.push_back(integer(
         "realtime.cpu_dma_latency_us", -1, 100000,
         [](Profile & p) -> auto& { return p.realtime.cpu_dma_latency_us; }));
+
+    const std::vector<std::string> modes = {"single", "multi"};
+    k.push_back(text(
+        "threading.mode", modes, [](Profile & p) -> auto& { return p.threading.mode; }));
     k.push_back(integer(
-        "realtime.haptic_priority", 0, 99,
-        [](Profile & p) -> auto& { return p.realtime.haptic_priority; }));
-    k.push_back(integer(
-        "realtime.control_priority", 0, 99,
-        [](Profile & p) -> auto& { return p.realtime.control_priority; }));
-    k.push_back(integer(
-        "realtime.receive_priority", 0, 99,
-        [](Profile & p) -> auto& { return p.realtime.receive_priority; }));
-    k.push_back(integer(
-        "realtime.link_priority", 0, 99,
-        [](Profile & p) -> auto& { return p.realtime.link_priority; }));
+        "threading.time_slice_us", 0, 1000000,
+        [](Profile & p) -> auto& { return p.threading.time_slice_us; }));
     k.push_back(cpus(
-        "realtime.haptic_cpus", [](Profile & p) -> auto& { return p.realtime.haptic_cpus; }));
-    k.push_back(cpus(
-        "realtime.control_cpus", [](Profile & p) -> auto& { return p.realtime.control_cpus; }));
+        "threading.cpus", [](Profile & p) -> auto& { return p.threading.cpus; }));
+    k.push_back(integer(
+        "threading.haptic_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.threading.haptic_priority; }));
+    k.push_back(integer(
+        "threading.receive_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.threading.receive_priority; }));
+    k.push_back(integer(
+        "threading.video_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.threading.video_priority; }));
+    k.push_back(integer(
+        "threading.render_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.threading.render_priority; }));
+    k.push_back(integer(
+        "threading.decode_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.threading.decode_priority; }));
+
+    k.push_back(boolean(
+        "video.enabled", [](Profile & p) -> auto& { return p.video.enabled; }));
+    k.push_back(integer(
+        "video.width", 16, 3840, [](Profile & p) -> auto& { return p.video.width; }));
+    k.push_back(integer(
+        "video.height", 16, 2160, [](Profile & p) -> auto& { return p.video.height; }));
+    k.push_back(num(
+        "video.fps", 0.5, 60, [](Profile & p) -> auto& { return p.video.fps; }));
+    k.push_back(integer(
+        "video.quality", 1, 100, [](Profile & p) -> auto& { return p.video.quality; }));
+    k.push_back(boolean(
+        "video.follow_hand", [](Profile & p) -> auto& { return p.video.follow_hand; }));
+    k.push_back(num(
+        "video.render_hz", 1, 240, [](Profile & p) -> auto& { return p.video.render_hz; }));
+    k.push_back(integer(
+        "video.reassembly_slots", 1, 64,
+        [](Profile & p) -> auto& { return p.video.reassembly_slots; }));
+    k.push_back(num(
+        "video.frame_timeout_ms", 1, 60000,
+        [](Profile & p) -> auto& { return p.video.frame_timeout_ms; }));
 
     k.push_back(num(
         "master.haptic_rate_hz", 100, 10000,
@@ -280,6 +342,23 @@ const std::vector<KeyDef>& schema() {
     k.push_back(num(
         "slave.clock_offset_ms", -1e9, 1e9,
         [](Profile & p) -> auto& { return p.slave.clock_offset_ms; }));
+    k.push_back(text(
+        "slave.threading.mode", modes,
+        [](Profile & p) -> auto& { return p.slave.threading.mode; }));
+    k.push_back(integer(
+        "slave.threading.time_slice_us", 0, 1000000,
+        [](Profile & p) -> auto& { return p.slave.threading.time_slice_us; }));
+    k.push_back(cpus(
+        "slave.threading.cpus", [](Profile & p) -> auto& { return p.slave.threading.cpus; }));
+    k.push_back(integer(
+        "slave.threading.control_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.slave.threading.control_priority; }));
+    k.push_back(integer(
+        "slave.threading.receive_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.slave.threading.receive_priority; }));
+    k.push_back(integer(
+        "slave.threading.camera_priority", 0, 99,
+        [](Profile & p) -> auto& { return p.slave.threading.camera_priority; }));
 
     k.push_back(text(
         "arm.model", {"sim"}, [](Profile & p) -> auto& { return p.arm.model; }));
@@ -335,6 +414,13 @@ const std::vector<KeyDef>& schema() {
     k.push_back(text(
         "log.level", {"trace", "debug", "info", "warn", "error", "off"},
         [](Profile & p) -> auto& { return p.log.level; }));
+
+    k.push_back(strings(
+        "sweep.grid", [](Profile & p) -> auto& { return p.sweep.grid; }));
+    k.push_back(num(
+        "sweep.duration_s", 0.5, 86400, [](Profile & p) -> auto& { return p.sweep.duration_s; }));
+    k.push_back(integer(
+        "sweep.repeats", 1, 1000, [](Profile & p) -> auto& { return p.sweep.repeats; }));
     return k;
   }();
   return s;
@@ -412,6 +498,17 @@ Value convert(const KeyDef& def, const toml::node& node, const std::string& wher
       }
       return a;
     }
+    case Kind::kStringList: {
+      const auto* arr = node.as_array();
+      if (!arr) throw fail("must be " + std::string(kindName(def.kind)));
+      std::vector<std::string> v;
+      for (const auto& e : *arr) {
+        auto str = e.value_exact<std::string>();
+        if (!str) throw fail("must be " + std::string(kindName(def.kind)));
+        v.push_back(*str);
+      }
+      return v;
+    }
   }
   throw fail("has an unsupported type");
 }
@@ -441,6 +538,22 @@ void validate(const Profile& p, const std::string& where) {
       p.link.master_port == p.net.slave_control_port) {
     throw ConfigError(where +
                       ": key 'link.master_port' equals net.slave_control_port on the same host");
+  }
+  if (p.net.slave_video_port != 0 && p.net.slave_video_port == p.net.slave_control_port) {
+    throw ConfigError(where + ": key 'net.slave_video_port' equals net.slave_control_port");
+  }
+  if (p.link.master_video_port == p.link.master_port) {
+    throw ConfigError(where + ": key 'link.master_video_port' equals link.master_port");
+  }
+  if (p.link.enabled && p.link.host == p.net.slave_host &&
+      (p.link.master_video_port == p.net.slave_video_port ||
+       p.link.master_video_port == p.net.slave_control_port ||
+       p.link.master_port == p.net.slave_video_port)) {
+    throw ConfigError(where + ": the link's master-side ports collide with the slave's ports");
+  }
+  if (p.video.width % 2 != 0 || p.video.height % 2 != 0) {
+    throw ConfigError(where + ": keys 'video.width' and 'video.height' must be even (" +
+                      std::to_string(p.video.width) + "x" + std::to_string(p.video.height) + ")");
   }
 }
 
@@ -530,6 +643,20 @@ Profile loadProfile(const std::string& name_or_path, const std::vector<std::stri
   for (const auto& n : builtinProfileNames()) names += (names.empty() ? "" : ", ") + n;
   throw ConfigError("unknown profile '" + name_or_path + "' (built in: " + names +
                     "; or give a path to a .toml file)");
+}
+
+std::vector<int> effectiveCpus(const Profile& p, const std::string& side) {
+  if (side == "master") return p.threading.cpus;
+  const std::vector<int>& own = side == "slave" ? p.slave.threading.cpus : p.link.cpus;
+  if (!own.empty() || p.threading.cpus.empty()) return own;
+  // Keep off the master's CPUs so that its figures are its own.
+  std::vector<int> rest;
+  for (const int c : onlineCpus()) {
+    if (std::find(p.threading.cpus.begin(), p.threading.cpus.end(), c) == p.threading.cpus.end()) {
+      rest.push_back(c);
+    }
+  }
+  return rest;
 }
 
 std::string dumpProfile(const Profile& p) {

@@ -171,4 +171,12 @@ bool ArmKinematics::inverse(const Pose& X_base_hand, const JointVector& q_seed,
   return true;
 }
 
+std::array<Vec3, 6> ArmKinematics::jointPositions(const JointVector& q) const noexcept {
+  const Mat3 R1 = rotZ(q[0]);
+  const Vec3 p_shoulder(0.0, 0.0, g_.base_height_m);
+  const Vec3 p_elbow = p_shoulder + g_.upper_arm_m * (R1 * rotY(q[1])).col(2);
+  const Vec3 p_wrist = p_elbow + g_.forearm_m * (R1 * rotY(q[1] + q[2])).col(2);
+  return {Vec3::Zero(), p_shoulder, p_elbow, p_wrist, sensorPose(q).p, forward(q).p};
+}
+
 }  // namespace tele

@@ -1048,14 +1048,12 @@ CaptureResult SimCamera::capture(int64_t now_ns, const RgbImageView& out) noexce
   const Mat3 R1 = rotZ(q[0]);
   const Mat3 R02 = R1 * rotY(q[1]);
   const Mat3 R03 = R1 * rotY(q[1] + q[2]);
-  const Vec3 p_shoulder(0.0, 0.0, geo.base_height_m);
-  const Vec3 p_elbow = p_shoulder + geo.upper_arm_m * R02.col(2);
-  const Vec3 p_wrist = p_elbow + geo.forearm_m * R03.col(2);
-  const Pose X_flange = kin_.sensorPose(q);
-  const Mat3 R_flange = X_flange.q.toRotationMatrix();
-  const Vec3& p_flange = X_flange.p;
-  const Vec3 p_tool = kin_.forward(q).p;
-  p_joints_base_ = {Vec3::Zero(), p_shoulder, p_elbow, p_wrist, p_flange, p_tool};
+  p_joints_base_ = kin_.jointPositions(q);
+  const Vec3& p_shoulder = p_joints_base_[1];
+  const Vec3& p_elbow = p_joints_base_[2];
+  const Vec3& p_wrist = p_joints_base_[3];
+  const Vec3& p_flange = p_joints_base_[4];
+  const Mat3 R_flange = kin_.sensorPose(q).q.toRotationMatrix();
 
   r.dynamic.clear();
   FaceSink sink(r.dynamic);

@@ -5,6 +5,7 @@
 #include <future>
 #include <thread>
 
+#include "master_video.hpp"
 #include "side_common.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/force_mapping.hpp"
@@ -55,11 +56,37 @@ struct MasterEngine::Impl {
       : p(profile),
         dev(device),
         period_ns(static_cast<int64_t>(std::llround(1e9 / profile.master.haptic_rate_hz))),
+        single(profile.threading.mode == "single"),
+        render_every(std::max<uint64_t>(
+            1, static_cast<uint64_t>(
+                   std::llround(profile.master.haptic_rate_hz / profile.video.render_hz)))),
         mapping(teleopParams(profile), Pose{}),
         fmap(forceParams(profile, device.maxForceN())),
         aligner(period_ns, static_cast<int64_t>(profile.master.phase_margin_us * 1e3),
                 profile.master.phase_align),
-        link(profile.net.link_timeout_ms) {}
+        link(profile.net.link_timeout_ms) {
+    if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, slave_hand);
+  }
+
+  // ---- single-thread mode --------------------------------------------------------------------
+
+  // Everything on one thread in arrival order: receive (both sockets, timers), the haptic servo,
+  // then decode (one time slice, or the whole frame) and render when due. Only the servo is a
+  // real-time section: Asio's poll locks and libjpeg allocates.
+  int64_t singleTick(const TickInfo& t) noexcept {
+    setRealtimeSection(false);
+    io.poll();
+    setRealtimeSection(true);
+    const int64_t shift = hapticTick(t);
+    setRealtimeSection(false);
+    if (video) {
+      const int slice_us = p.threading.time_slice_us;
+      (void)video->decodeStep(slice_us > 0 ? nowNs() + int64_t{slice_us} * 1000 : INT64_MAX);
+      if (t.index % render_every == 0) video->renderTick();
+    }
+    setRealtimeSection(true);
+    return shift;
+  }
 
   // ---- haptic thread (real-time) -------------------------------------------------------------
 
@@ -95,10 +122,17 @@ struct MasterEngine::Impl {
     // Take every sample that arrived since the last tick; only the newest is rendered.
     bool fresh = false;
     FtArrival a;
+    std::array<int64_t, 64> sensed_ns;  // of every sample taken, for the delay histogram
+    size_t taken = 0;
     while (ft_ring.tryPop(a)) {
       if (fresh) bump(ft_superseded);
       newest = a;
       fresh = true;
+      if (taken < sensed_ns.size()) {
+        sensed_ns[taken++] = a.sample.sensed_ns;
+      } else {
+        bump(ft_delay_unrecorded);
+      }
     }
     if (fresh) have_sample = true;
     // A sample older than the link timeout is no longer the robot's state: fade it out.
@@ -114,13 +148,16 @@ struct MasterEngine::Impl {
     dev.writeForce(f, now);
     const int64_t t_written = nowNs();
 
-    // FT delay: sensing (slave clock, translated) to the moment this force was written.
+    // FT delay of every sample taken: sensing (slave clock, translated) to the moment the force
+    // of it, or of a newer sample, was written. A sample that waited behind other work counts
+    // with its whole wait even when a newer one superseded it.
     if (fresh) {
       net::ClockEstimate ce;
       if (clock.read(ce) && ce.valid) {
-        const int64_t sensed_master = newest.sample.sensed_ns - ce.offset_ns;
-        ft_delay_ns.record(t_written - sensed_master);
-        newest_sensed_master_ns.store(sensed_master, std::memory_order_relaxed);
+        for (size_t i = 0; i < taken; ++i)
+          ft_delay_ns.record(t_written - (sensed_ns[i] - ce.offset_ns));
+        newest_sensed_master_ns.store(newest.sample.sensed_ns - ce.offset_ns,
+                                      std::memory_order_relaxed);
       } else {
         bump(ft_unsynced);
       }
@@ -173,6 +210,9 @@ struct MasterEngine::Impl {
                hb && hb->role == net::Role::kSlave) {
       slave_hand.write(hb->X_base_hand);
       last_seq_from_slave = m.header.seq;
+    } else if (const auto* cs = std::get_if<net::CameraStateMsg>(&m.payload)) {
+      camera_state.write(*cs);
+      have_camera_state.store(true, std::memory_order_relaxed);
     } else {
       bump(wrong_direction);
     }
@@ -261,6 +301,20 @@ struct MasterEngine::Impl {
   asio::steady_timer ping_timer{io};
   std::thread net_thread;
   std::unique_ptr<PeriodicThread> haptic;
+  bool single;
+  uint64_t render_every;  // single mode: render every this many haptic ticks
+  std::vector<int> cpus;
+  detail::ProcessCpu cpu;
+
+  // Video path (video.enabled): in multi mode on its own receive, decode and render threads.
+  std::unique_ptr<detail::MasterVideo> video;
+  asio::io_context video_io;
+  std::thread video_thread;
+  std::thread decode_thread;
+  std::unique_ptr<PeriodicThread> render;
+  Mailbox<net::CameraStateMsg> camera_state;
+  std::atomic<bool> have_camera_state{false};
+  std::atomic<uint32_t> camera_control_id{0};
   RtLog rtlog;
   RtLogDrain drain;
   bool memory_locked = false;
@@ -288,6 +342,7 @@ struct MasterEngine::Impl {
   Histogram ft_delay_ns;
   std::atomic<uint64_t> commands_sent{0};
   std::atomic<uint64_t> ft_superseded{0};
+  std::atomic<uint64_t> ft_delay_unrecorded{0};
   std::atomic<uint64_t> ft_unsynced{0};
   std::atomic<uint64_t> ft_stale_fades{0};
   std::atomic<uint64_t> reanchors{0};
@@ -320,6 +375,7 @@ struct MasterEngine::Impl {
 
   // Status window.
   HistogramSnapshot status_snap;
+  HistogramSnapshot status_video_snap;
 };
 
 MasterEngine::MasterEngine(const Profile& profile, HapticDevice& device)
@@ -334,12 +390,22 @@ void MasterEngine::start() {
   if (m.started) return;
   if (m.t_start_ns != 0) throw Error("MasterEngine runs once: construct a new one to start again");
   const Profile& p = m.p;
+  const ThreadingConfig& th = p.threading;
+  m.cpus = effectiveCpus(p, "master");
 
-  // Where commands go: the link emulator when it is in the path, else the slave itself.
+  // Where commands and video hellos go: the link emulator when it is in the path, else the
+  // slave itself.
   m.peer = p.link.enabled ? net::resolvePeer(p.link.host, p.link.master_port, "link")
                           : net::resolvePeer(p.net.slave_host, p.net.slave_control_port, "slave");
   m.channel = std::make_unique<net::UdpChannel>(m.io, p.net.master_host, p.net.master_control_port,
                                                 "master control");
+  if (m.video) {
+    const net::PeerAddress video_peer =
+        p.link.enabled ? net::resolvePeer(p.link.host, p.link.master_video_port, "link video")
+                       : net::resolvePeer(p.net.slave_host, p.net.slave_video_port, "slave video");
+    // Single mode: the video socket is polled by the one thread, with the control socket.
+    m.video->open(m.single ? m.io : m.video_io, video_peer);
+  }
   if (p.realtime.lock_memory) m.memory_locked = lockProcessMemory(p.realtime.enforce);
   if (p.realtime.cpu_dma_latency_us >= 0) {
     m.cpu_latency =
@@ -347,47 +413,55 @@ void MasterEngine::start() {
   }
   m.dev.open();
 
-  // Network-receive thread: real-time set-up first, reporting failure back here.
   m.channel->startReceiving([&m](std::span<const uint8_t> d, const net::PeerAddress& from,
                                  int64_t t) { m.onDatagram(d, from, t); });
   m.sendPing();
   m.sendHeartbeat();
-  std::promise<void> net_ready;
-  auto net_ready_f = net_ready.get_future();
-  m.net_thread = std::thread([&m, &net_ready] {
-    try {
-      applyRealtime(detail::rtConfig(m.p, "tele-m-net", m.p.realtime.receive_priority, {}));
-      net_ready.set_value();
-    } catch (...) {
-      net_ready.set_exception(std::current_exception());
-      return;
+  auto fail = [&m] {
+    if (m.render) m.render->stop();
+    if (m.video) m.video->stopDecodeLoop();
+    for (std::thread* t : {&m.decode_thread, &m.video_thread, &m.net_thread}) {
+      m.io.stop();
+      m.video_io.stop();
+      if (t->joinable()) t->join();
     }
-    m.io.run();
-  });
-  try {
-    net_ready_f.get();
-  } catch (...) {
-    m.net_thread.join();
-    m.dev.close();
-    throw;
-  }
-
-  // Haptic thread.
-  m.haptic = std::make_unique<PeriodicThread>(
-      detail::rtConfig(p, "tele-m-haptic", p.realtime.haptic_priority, p.realtime.haptic_cpus),
-      m.period_ns, [&m](const TickInfo& t) { return m.hapticTick(t); });
-  m.drain.add(m.rtlog);
-  m.drain.start();
-  try {
-    m.haptic->start();
-  } catch (...) {
-    m.io.stop();
-    m.net_thread.join();
     m.drain.stop();
     m.dev.close();
+  };
+  try {
+    if (!m.single) {
+      // Multi mode: a thread per stage, each asleep while it has nothing to do.
+      m.net_thread = detail::startIoThread(
+          m.io, detail::rtConfig(p, "tele-m-net", th.receive_priority, m.cpus));
+      if (m.video) {
+        m.video_thread = detail::startIoThread(
+            m.video_io, detail::rtConfig(p, "tele-m-video", th.video_priority, m.cpus));
+        m.decode_thread =
+            detail::startThread(detail::rtConfig(p, "tele-m-decode", th.decode_priority, m.cpus),
+                                [&m] { m.video->decodeLoop(m.p.threading.time_slice_us); });
+        m.render = std::make_unique<PeriodicThread>(
+            detail::rtConfig(p, "tele-m-render", th.render_priority, m.cpus),
+            static_cast<int64_t>(std::llround(1e9 / p.video.render_hz)), [&m](const TickInfo&) {
+              m.video->renderTick();
+              return int64_t{0};
+            });
+        m.render->start();
+      }
+    }
+    m.haptic = std::make_unique<PeriodicThread>(
+        detail::rtConfig(p, m.single ? "tele-m-single" : "tele-m-haptic", th.haptic_priority,
+                         m.cpus),
+        m.period_ns,
+        [&m](const TickInfo& t) { return m.single ? m.singleTick(t) : m.hapticTick(t); });
+    m.drain.add(m.rtlog);
+    m.drain.start();
+    m.haptic->start();
+  } catch (...) {
+    fail();
     throw;
   }
   m.t_start_ns = nowNs();
+  m.cpu.start();
   m.started = true;
 }
 
@@ -395,14 +469,36 @@ void MasterEngine::stop() {
   Impl& m = *impl_;
   if (!m.started) return;
   m.haptic->stop();
+  if (m.render) m.render->stop();
+  if (m.video) m.video->stopDecodeLoop();
+  if (m.decode_thread.joinable()) m.decode_thread.join();
   m.io.stop();
+  m.video_io.stop();
   if (m.net_thread.joinable()) m.net_thread.join();
+  if (m.video_thread.joinable()) m.video_thread.join();
   m.channel->close();
+  if (m.video) m.video->close();
   m.drain.stop();
   m.dev.writeForce(Vec3::Zero(), nowNs());
   m.dev.close();
   m.t_stop_ns = nowNs();
+  m.cpu.stop();
   m.started = false;
+}
+
+uint32_t MasterEngine::sendCameraControl(net::CameraControlMsg control) {
+  Impl& m = *impl_;
+  if (!m.started) return 0;
+  control.control_id = m.camera_control_id.fetch_add(1) + 1;
+  std::array<uint8_t, net::kMaxDatagram> buf;
+  // Its own sequence space: sendTo is thread-safe, the net thread's counters are not ours.
+  const net::Header h{net::MsgType::kCameraControl, control.control_id, nowNs()};
+  const size_t n = net::encode(h, control, buf);
+  return m.channel->sendTo({buf.data(), n}, m.peer) ? control.control_id : 0;
+}
+
+uint16_t MasterEngine::videoPort() const {
+  return impl_->video ? impl_->video->localPort() : 0;
 }
 
 uint16_t MasterEngine::controlPort() const {
@@ -433,6 +529,20 @@ MasterStatus MasterEngine::status() {
   const int64_t sensed = m.newest_sensed_master_ns.load(std::memory_order_relaxed);
   s.ft_age_ms = sensed ? nsToMs(now - sensed) : 0.0;
   s.ft_lost = m.ft_lost.load(std::memory_order_relaxed);
+  s.threading = m.p.threading.mode;
+  if (m.video) {
+    s.frames_decoded = m.video->framesDecoded();
+    const HistogramSnapshot vs = m.video->latencyNs().snapshot();
+    s.video_latency_ms_p50 = vs.since(m.status_video_snap).percentile(50) / 1e6;
+    m.status_video_snap = vs;
+  }
+  if (m.have_camera_state.load(std::memory_order_relaxed)) {
+    net::CameraStateMsg cs;
+    if (m.camera_state.read(cs)) {
+      s.camera_valid = true;
+      s.camera = cs;
+    }
+  }
   return s;
 }
 
@@ -454,6 +564,7 @@ nlohmann::json MasterEngine::metrics() const {
       {"ft_samples_lost", m.ft_lost.load()},
       {"ft_samples_out_of_order", m.ft_out_of_order.load()},
       {"ft_samples_superseded", m.ft_superseded.load()},
+      {"ft_delay_unrecorded", m.ft_delay_unrecorded.load()},
       {"ft_samples_unsynced", m.ft_unsynced.load()},
       {"ft_ring_overflow", m.ft_ring_overflow.load()},
       {"ft_stream_resets", m.ft_stream_resets.load()},
@@ -482,7 +593,34 @@ nlohmann::json MasterEngine::metrics() const {
         {"total_shift_us", nsToUs(m.aligner.totalShiftNs())},
         {"wait_p10_us", nsToUs(m.aligner.lastWaitP10Ns())}}},
       {"rt_log_dropped", m.rtlog.dropped()},
+      {"threading",
+       {{"mode", m.p.threading.mode},
+        {"time_slice_us", m.p.threading.time_slice_us},
+        {"cpus", detail::cpuListText(m.cpus)}}},
+      {"master_cpu_percent", m.cpu.percent()},
   };
+  if (m.video) {
+    const nlohmann::json v = m.video->metrics();
+    j["video"] = v;
+    j["video_latency_ms"] = histogramJson(m.video->latencyNs().snapshot(), 1e6);
+    j["decode_ms"] = v["decode_ms"];
+    for (const char* k : {"frames_decoded", "frames_dropped", "frames_composed", "jpeg_bytes_mean",
+                          "compression_rate"}) {
+      j[k] = v[k];
+    }
+  }
+  net::CameraStateMsg cs;
+  if (m.have_camera_state.load() && m.camera_state.read(cs)) {
+    j["camera"] = {{"pan_rad", cs.pan_rad},
+                   {"tilt_rad", cs.tilt_rad},
+                   {"hfov_rad", cs.hfov_rad},
+                   {"follow_hand", cs.follow_hand},
+                   {"last_control_id", cs.last_control_id},
+                   {"frames_sent", cs.frames_sent}};
+  }
+  if (m.render) {
+    j["render_wake_latency_us"] = histogramJson(m.render->wakeLatencyNs().snapshot(), 1e3);
+  }
   if (m.haptic) {
     j["haptic_wake_latency_us"] = histogramJson(m.haptic->wakeLatencyNs().snapshot(), 1e3);
     j["haptic_ticks"] = m.haptic->ticks();

@@ -1,10 +1,15 @@
 // Pieces both engines share: link-state tracking, the side clock and the JSON of reject counts.
 #pragma once
 
+#include <time.h>
+
+#include <asio/io_context.hpp>
 #include <atomic>
 #include <cstdint>
+#include <future>
 #include <nlohmann/json.hpp>
 #include <string>
+#include <thread>
 
 #include "tele/config/profile.hpp"
 #include "tele/core/clock.hpp"
@@ -69,5 +74,68 @@ inline nlohmann::json realtimeJson(const PeriodicThread& t, bool memory_locked,
           {"cpu_latency_request", cpu_latency_held},
           {"warning", t.outcome().warning}};
 }
+
+inline std::string cpuListText(const std::vector<int>& cpus) {
+  std::string s;
+  for (size_t i = 0; i < cpus.size(); ++i) s += (i ? "," : "") + std::to_string(cpus[i]);
+  return s;
+}
+
+// Starts a thread that applies `cfg` and then runs `body`; returns once the real-time set-up is
+// done, rethrowing its failure here.
+template <typename Body>
+std::thread startThread(const RealtimeConfig& cfg, Body body) {
+  std::promise<void> ready;
+  auto ready_f = ready.get_future();
+  std::thread t([&ready, cfg, body]() mutable {
+    try {
+      applyRealtime(cfg);
+      ready.set_value();
+    } catch (...) {
+      ready.set_exception(std::current_exception());
+      return;
+    }
+    body();
+  });
+  try {
+    ready_f.get();
+  } catch (...) {
+    t.join();
+    throw;
+  }
+  return t;
+}
+
+// A thread running `io` until it is stopped (see startThread).
+inline std::thread startIoThread(asio::io_context& io, const RealtimeConfig& cfg) {
+  return startThread(cfg, [&io] { io.run(); });
+}
+
+// CPU time of the whole process (every thread, user and system) over wall time, in percent of
+// one CPU, between start() and stop() (or now while running).
+class ProcessCpu {
+ public:
+  void start() noexcept {
+    wall0_ = nowNs();
+    cpu0_ = cpuNs();
+  }
+  void stop() noexcept {
+    wall1_ = nowNs();
+    cpu1_ = cpuNs();
+  }
+  [[nodiscard]] double percent() const noexcept {
+    const int64_t wall = (wall1_ ? wall1_ : nowNs()) - wall0_;
+    const int64_t cpu = (cpu1_ ? cpu1_ : cpuNs()) - cpu0_;
+    return wall0_ && wall > 0 ? 100.0 * static_cast<double>(cpu) / static_cast<double>(wall) : 0.0;
+  }
+
+ private:
+  static int64_t cpuNs() noexcept {
+    timespec ts{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+    return int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
+  }
+  int64_t wall0_ = 0, wall1_ = 0, cpu0_ = 0, cpu1_ = 0;
+};
 
 }  // namespace tele::detail

@@ -26,6 +26,13 @@ SimFtsParams simFtsParams(const Profile& p) {
   return f;
 }
 
+SimCameraParams simCameraParams(const Profile& p) {
+  SimCameraParams c;
+  c.format = CameraFormat{p.video.width, p.video.height, p.video.fps};
+  c.geometry = simArmParams(p).geometry;
+  return c;
+}
+
 ScriptedOperatorParams scriptedOperatorParams(const Profile& p) {
   ScriptedOperatorParams o;
   o.seed = p.op.seed;

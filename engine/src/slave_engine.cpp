@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "side_common.hpp"
+#include "slave_camera.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/net/udp_channel.hpp"
@@ -28,10 +29,11 @@ void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
 }  // namespace
 
 struct SlaveEngine::Impl {
-  Impl(const Profile& profile, RobotArm& a, ForceTorqueSensor& f)
+  Impl(const Profile& profile, RobotArm& a, ForceTorqueSensor& f, Camera* cam)
       : p(profile),
         arm(a),
         fts(f),
+        single(profile.slave.threading.mode == "single"),
         clock{msToNs(profile.slave.clock_offset_ms)},
         period_ns(static_cast<int64_t>(std::llround(1e9 / profile.slave.control_rate_hz))),
         fts_divider(
@@ -41,6 +43,23 @@ struct SlaveEngine::Impl {
       throw ConfigError("force-torque sensor rate " + std::to_string(f.rateHz()) +
                         " Hz must be positive and at most slave.control_rate_hz");
     }
+    if (cam && p.video.enabled) camera = std::make_unique<detail::SlaveCamera>(p, *cam, clock);
+  }
+
+  // Single-thread mode: receive, control and camera in one tick, in that order. Only the control
+  // step is a real-time section: Asio's poll and the JPEG encoder lock and allocate.
+  int64_t singleTick(const TickInfo& t) noexcept {
+    setRealtimeSection(false);
+    io.poll();
+    setRealtimeSection(true);
+    const int64_t shift = controlTick(t);
+    setRealtimeSection(false);
+    if (camera && t.wake_ns >= next_frame_ns) {
+      next_frame_ns = std::max(next_frame_ns + frame_period_ns, t.wake_ns);
+      camera->captureTick();
+    }
+    setRealtimeSection(true);
+    return shift;
   }
 
   // ---- control thread (real-time) ------------------------------------------------------------
@@ -125,7 +144,8 @@ struct SlaveEngine::Impl {
     const auto* c = std::get_if<net::CommandMsg>(&m.payload);
     const auto* ping = std::get_if<net::ClockPingMsg>(&m.payload);
     const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
-    if (!c && !ping && !(hb && hb->role == net::Role::kMaster)) {
+    const auto* cc = std::get_if<net::CameraControlMsg>(&m.payload);
+    if (!c && !ping && !cc && !(hb && hb->role == net::Role::kMaster)) {
       bump(wrong_direction);
       return;
     }
@@ -146,6 +166,12 @@ struct SlaveEngine::Impl {
     } else if (ping) {
       const net::ClockPongMsg pong{ping->ping_id, ping->t1_ns, t, clock.now()};
       sendFromNet(pong, pong.t3_ns);
+    } else if (cc) {
+      if (camera) {
+        camera->pushControl(*cc);
+      } else {
+        bump(camera_controls_without_camera);
+      }
     }
   }
 
@@ -168,6 +194,8 @@ struct SlaveEngine::Impl {
     Pose h;
     if (master.valid() && hand.read(h)) {
       sendFromNet(net::HeartbeatMsg{net::Role::kSlave, last_applied_seq.load(), h}, clock.now());
+      // The camera's state rides along, so the master sees what its controls did.
+      if (camera) sendFromNet(camera->state(), clock.now());
     }
     heartbeat_timer.expires_after(std::chrono::nanoseconds(msToNs(p.net.heartbeat_ms)));
     heartbeat_timer.async_wait([this](asio::error_code ec) {
@@ -186,6 +214,7 @@ struct SlaveEngine::Impl {
   Profile p;
   RobotArm& arm;
   ForceTorqueSensor& fts;
+  bool single;
   detail::SideClock clock;
   int64_t period_ns;
   uint64_t fts_divider;
@@ -194,6 +223,12 @@ struct SlaveEngine::Impl {
   asio::steady_timer heartbeat_timer{io};
   std::thread net_thread;
   std::unique_ptr<PeriodicThread> control;
+  std::unique_ptr<detail::SlaveCamera> camera;
+  std::unique_ptr<PeriodicThread> camera_thread;
+  int64_t frame_period_ns = 0;
+  int64_t next_frame_ns = 0;
+  std::vector<int> cpus;
+  detail::ProcessCpu cpu;
   bool memory_locked = false;
   std::unique_ptr<CpuLatencyRequest> cpu_latency;
   bool started = false;
@@ -236,10 +271,12 @@ struct SlaveEngine::Impl {
   std::atomic<uint64_t> wrong_direction{0};
   std::atomic<uint64_t> unexpected_peer{0};
   std::atomic<uint64_t> master_changes{0};
+  std::atomic<uint64_t> camera_controls_without_camera{0};
 };
 
-SlaveEngine::SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts)
-    : impl_(std::make_unique<Impl>(profile, arm, fts)) {}
+SlaveEngine::SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts,
+                         Camera* camera)
+    : impl_(std::make_unique<Impl>(profile, arm, fts, camera)) {}
 
 SlaveEngine::~SlaveEngine() {
   stop();
@@ -250,6 +287,8 @@ void SlaveEngine::start() {
   if (s.started) return;
   if (s.t_start_ns != 0) throw Error("SlaveEngine runs once: construct a new one to start again");
   const Profile& p = s.p;
+  const SlaveThreadingConfig& th = p.slave.threading;
+  s.cpus = effectiveCpus(p, "slave");
   s.channel = std::make_unique<net::UdpChannel>(s.io, p.net.slave_host, p.net.slave_control_port,
                                                 "slave control");
   if (p.realtime.lock_memory) s.memory_locked = lockProcessMemory(p.realtime.enforce);
@@ -264,59 +303,82 @@ void SlaveEngine::start() {
     s.arm.close();
     throw;
   }
+  try {
+    if (s.camera) s.camera->open(s.io);
+  } catch (...) {
+    s.fts.close();
+    s.arm.close();
+    throw;
+  }
   s.hand.write(s.arm.state().X_base_hand);
 
   s.channel->startReceiving([&s](std::span<const uint8_t> d, const net::PeerAddress& from,
                                  int64_t t) { s.onDatagram(d, from, t); });
   s.sendHeartbeat();
-  std::promise<void> net_ready;
-  auto net_ready_f = net_ready.get_future();
-  s.net_thread = std::thread([&s, &net_ready] {
-    try {
-      applyRealtime(detail::rtConfig(s.p, "tele-s-net", s.p.realtime.receive_priority, {}));
-      net_ready.set_value();
-    } catch (...) {
-      net_ready.set_exception(std::current_exception());
-      return;
-    }
-    s.io.run();
-  });
   auto fail = [&s] {
     s.io.stop();
     if (s.net_thread.joinable()) s.net_thread.join();
+    if (s.camera) s.camera->close();
     s.fts.close();
     s.arm.close();
   };
   try {
-    net_ready_f.get();
+    if (!s.single) {
+      s.net_thread = detail::startIoThread(
+          s.io, detail::rtConfig(p, "tele-s-net", th.receive_priority, s.cpus));
+    }
+    s.frame_period_ns = static_cast<int64_t>(std::llround(1e9 / p.video.fps));
+    s.next_frame_ns = nowNs();
     s.control = std::make_unique<PeriodicThread>(
-        detail::rtConfig(p, "tele-s-control", p.realtime.control_priority, p.realtime.control_cpus),
-        s.period_ns, [&s](const TickInfo& t) { return s.controlTick(t); });
+        detail::rtConfig(p, s.single ? "tele-s-single" : "tele-s-control", th.control_priority,
+                         s.cpus),
+        s.period_ns,
+        [&s](const TickInfo& t) { return s.single ? s.singleTick(t) : s.controlTick(t); });
     s.control->start();
+    if (s.camera && !s.single) {
+      // Rendering and encoding may allocate (libjpeg-turbo): not a real-time section.
+      s.camera_thread = std::make_unique<PeriodicThread>(
+          detail::rtConfig(p, "tele-s-camera", th.camera_priority, s.cpus), s.frame_period_ns,
+          [&s](const TickInfo&) {
+            s.camera->captureTick();
+            return int64_t{0};
+          },
+          false);
+      s.camera_thread->start();
+    }
   } catch (...) {
+    if (s.control) s.control->stop();
     fail();
     throw;
   }
   s.t_start_ns = nowNs();
+  s.cpu.start();
   s.started = true;
 }
 
 void SlaveEngine::stop() {
   Impl& s = *impl_;
   if (!s.started) return;
+  if (s.camera_thread) s.camera_thread->stop();
   s.control->stop();
   s.arm.hold(s.clock.now());
   s.io.stop();
   if (s.net_thread.joinable()) s.net_thread.join();
   s.channel->close();
+  if (s.camera) s.camera->close();
   s.fts.close();
   s.arm.close();
   s.t_stop_ns = nowNs();
+  s.cpu.stop();
   s.started = false;
 }
 
 uint16_t SlaveEngine::controlPort() const {
   return impl_->channel ? impl_->channel->localPort() : 0;
+}
+
+uint16_t SlaveEngine::videoPort() const {
+  return impl_->camera ? impl_->camera->localPort() : 0;
 }
 
 SlaveStatus SlaveEngine::status() const {
@@ -369,7 +431,21 @@ nlohmann::json SlaveEngine::metrics() const {
         {"master_changes", s.master_changes.load()}}},
       {"rejected", detail::rejectsJson(s.rejects, s.wrong_direction.load(),
                                        s.unexpected_peer.load(), s.commands_out_of_order.load())},
+      {"threading",
+       {{"mode", s.p.slave.threading.mode},
+        {"time_slice_us", s.p.slave.threading.time_slice_us},
+        {"cpus", detail::cpuListText(s.cpus)}}},
+      {"camera_controls_without_camera", s.camera_controls_without_camera.load()},
+      {"cpu_percent", s.cpu.percent()},
   };
+  if (s.camera) {
+    j["video"] = s.camera->metrics();
+    j["jpeg_bytes_mean"] = j["video"]["jpeg_bytes_mean"];
+    j["frames_sent"] = j["video"]["frames_sent"];
+  }
+  if (s.camera_thread) {
+    j["camera_wake_latency_us"] = histogramJson(s.camera_thread->wakeLatencyNs().snapshot(), 1e3);
+  }
   if (s.control) {
     j["control_wake_latency_us"] = histogramJson(s.control->wakeLatencyNs().snapshot(), 1e3);
     j["control_ticks"] = s.control->ticks();

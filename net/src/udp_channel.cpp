@@ -55,10 +55,17 @@ UdpChannel::UdpChannel(asio::io_context& io, const std::string& host, uint16_t p
   if (ec) {
     throw NetworkError(what_ + ": cannot bind UDP " + local.toString() + ": " + ec.message());
   }
-  // Room for bursts of video fragments; a refused size is not fatal.
-  socket_.set_option(asio::socket_base::receive_buffer_size(4 << 20), ec);
-  socket_.set_option(asio::socket_base::send_buffer_size(4 << 20), ec);
+  // Room for bursts of video fragments (a 1080p frame is hundreds of datagrams sent at once).
+  // The *FORCE options pass net.core.rmem_max/wmem_max when allowed (CAP_NET_ADMIN); otherwise
+  // the kernel's cap applies. A refused size is not fatal.
   fd_ = socket_.native_handle();
+  constexpr int kBufferBytes = 8 << 20;
+  if (::setsockopt(fd_, SOL_SOCKET, SO_RCVBUFFORCE, &kBufferBytes, sizeof(kBufferBytes)) != 0) {
+    socket_.set_option(asio::socket_base::receive_buffer_size(kBufferBytes), ec);
+  }
+  if (::setsockopt(fd_, SOL_SOCKET, SO_SNDBUFFORCE, &kBufferBytes, sizeof(kBufferBytes)) != 0) {
+    socket_.set_option(asio::socket_base::send_buffer_size(kBufferBytes), ec);
+  }
 }
 
 void UdpChannel::startReceiving(Handler handler) {

@@ -2,7 +2,9 @@
 
 #include <bit>
 #include <cmath>
+#include <cstdlib>
 #include <cstring>
+#include <numbers>
 
 namespace tele::net {
 
@@ -15,6 +17,13 @@ constexpr size_t kClockPingSize = 16;
 constexpr size_t kClockPongSize = 32;
 constexpr double kUnitQuatTolerance = 1e-3;
 static_assert(kVideoFragmentFixedSize == 4 + 2 + 2 + 8 + 4 + 4 + 2 + 2 + 1 + 1 + 2);
+static_assert(kCameraControlSize == 1 + 1 + 2 + 2 + 2 + 4 + 4 + 3 * 8);
+static_assert(kCameraStateSize == 3 * 8 + 4 + 4 + 4 + 2 + 2 + 1 + 1 + 6);
+// typeOf() and encode() know every alternative; a new one must be added to both.
+static_assert(std::variant_size_v<Payload> == 8);
+constexpr double kPi = std::numbers::pi;
+constexpr uint8_t kMinJpegQuality = 1;
+constexpr uint8_t kMaxJpegQuality = 100;
 
 // Little-endian writer over a span whose size the caller has checked.
 class Writer {
@@ -30,7 +39,9 @@ class Writer {
   void u64(uint64_t v) {
     for (int i = 0; i < 8; ++i) *p_++ = static_cast<uint8_t>(v >> (8 * i));
   }
+  void i16(int16_t v) { u16(static_cast<uint16_t>(v)); }
   void i64(int64_t v) { u64(static_cast<uint64_t>(v)); }
+  void f32(float v) { u32(std::bit_cast<uint32_t>(v)); }
   void f64(double v) { u64(std::bit_cast<uint64_t>(v)); }
   void vec3(const Vec3& v) {
     for (int i = 0; i < 3; ++i) f64(v[i]);
@@ -74,7 +85,9 @@ class Reader {
     for (int i = 0; i < 8; ++i) v |= static_cast<uint64_t>(*p_++) << (8 * i);
     return v;
   }
+  int16_t i16() { return static_cast<int16_t>(u16()); }
   int64_t i64() { return static_cast<int64_t>(u64()); }
+  float f32() { return std::bit_cast<float>(u32()); }
   double f64() { return std::bit_cast<double>(u64()); }
   Vec3 vec3() {
     Vec3 v;
@@ -108,6 +121,32 @@ DecodeError checkPose(const Pose& X) {
   return DecodeError::kOk;
 }
 
+// Range of the fields a camera control's op uses; the other fields must be zero.
+DecodeError checkCameraControl(const CameraControlMsg& c, uint8_t on) {
+  const bool zoom_steps = c.op == CameraOp::kZoomSteps;
+  const bool pan_tilt_steps = c.op == CameraOp::kPanTiltSteps;
+  const bool set_pan_tilt = c.op == CameraOp::kSetPanTilt;
+  const bool follow = c.op == CameraOp::kFollowHand;
+  const bool set_zoom = c.op == CameraOp::kSetZoom;
+  // Unused fields carry nothing: a nonzero one is a bug or an attempt to smuggle data.
+  if ((!zoom_steps && c.zoom_steps != 0) || (!pan_tilt_steps && c.pan_steps != 0) ||
+      (!pan_tilt_steps && c.tilt_steps != 0) || (!set_pan_tilt && c.pan_rad != 0.0) ||
+      (!set_pan_tilt && c.tilt_rad != 0.0) || (!set_zoom && c.hfov_rad != 0.0) ||
+      (!follow && on != 0)) {
+    return DecodeError::kOutOfRange;
+  }
+  // Used fields within their ranges (int, not int16_t, arithmetic: -(-32768) does not wrap).
+  const auto within = [](int16_t v, int16_t limit) { return std::abs(int{v}) <= limit; };
+  if (!within(c.zoom_steps, kMaxCameraZoomSteps) || !within(c.pan_steps, kMaxCameraPanTiltSteps) ||
+      !within(c.tilt_steps, kMaxCameraPanTiltSteps)) {
+    return DecodeError::kOutOfRange;
+  }
+  if (std::abs(c.pan_rad) > kPi || std::abs(c.tilt_rad) > kPi / 2) return DecodeError::kOutOfRange;
+  if (set_zoom && !(c.hfov_rad > 0.0 && c.hfov_rad < kPi)) return DecodeError::kOutOfRange;
+  if (on > 1) return DecodeError::kOutOfRange;
+  return DecodeError::kOk;
+}
+
 }  // namespace
 
 MsgType typeOf(const Payload& p) noexcept {
@@ -117,7 +156,9 @@ MsgType typeOf(const Payload& p) noexcept {
     case 2: return MsgType::kHeartbeat;
     case 3: return MsgType::kClockPing;
     case 4: return MsgType::kClockPong;
-    default: return MsgType::kVideoFragment;
+    case 5: return MsgType::kVideoFragment;
+    case 6: return MsgType::kCameraControl;
+    default: return MsgType::kCameraState;
   }
 }
 
@@ -149,6 +190,8 @@ size_t payloadSize(MsgType t) noexcept {
     case MsgType::kClockPing: return kClockPingSize;
     case MsgType::kClockPong: return kClockPongSize;
     case MsgType::kVideoFragment: return kVideoFragmentFixedSize;
+    case MsgType::kCameraControl: return kCameraControlSize;
+    case MsgType::kCameraState: return kCameraStateSize;
     default: return 0;
   }
 }
@@ -210,6 +253,29 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
     w.u8(video->quality);
     w.u16(0);
     w.bytes(video->data);
+  } else if (const auto* cc = std::get_if<CameraControlMsg>(&p)) {
+    w.u8(static_cast<uint8_t>(cc->op));
+    w.u8(cc->on ? 1 : 0);
+    w.i16(cc->zoom_steps);
+    w.i16(cc->pan_steps);
+    w.i16(cc->tilt_steps);
+    w.u32(cc->control_id);
+    w.u32(0);
+    w.f64(cc->pan_rad);
+    w.f64(cc->tilt_rad);
+    w.f64(cc->hfov_rad);
+  } else if (const auto* cs = std::get_if<CameraStateMsg>(&p)) {
+    w.f64(cs->pan_rad);
+    w.f64(cs->tilt_rad);
+    w.f64(cs->hfov_rad);
+    w.u32(cs->last_control_id);
+    w.u32(cs->frames_sent);
+    w.f32(cs->fps);
+    w.u16(cs->width);
+    w.u16(cs->height);
+    w.u8(cs->quality);
+    w.u8(cs->follow_hand ? 1 : 0);
+    w.zeros(6);
   }
   return size;
 }
@@ -329,6 +395,63 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       if (codec != static_cast<uint8_t>(VideoCodec::kJpeg)) return DecodeError::kOutOfRange;
       v.codec = static_cast<VideoCodec>(codec);
       out.payload = v;
+      return DecodeError::kOk;
+    }
+    case MsgType::kCameraControl: {
+      CameraControlMsg c;
+      const uint8_t op = r.u8();
+      const uint8_t on = r.u8();
+      c.zoom_steps = r.i16();
+      c.pan_steps = r.i16();
+      c.tilt_steps = r.i16();
+      c.control_id = r.u32();
+      if (!r.zeros(4)) return DecodeError::kBadFlags;
+      c.pan_rad = r.f64();
+      c.tilt_rad = r.f64();
+      c.hfov_rad = r.f64();
+      if (!std::isfinite(c.pan_rad) || !std::isfinite(c.tilt_rad) || !std::isfinite(c.hfov_rad)) {
+        return DecodeError::kNonFinite;
+      }
+      // Unknown ops are rejected before the cast, so a decoded op is always a declared one.
+      if (op < static_cast<uint8_t>(CameraOp::kZoomSteps) ||
+          op > static_cast<uint8_t>(CameraOp::kSetZoom)) {
+        return DecodeError::kOutOfRange;
+      }
+      c.op = static_cast<CameraOp>(op);
+      if (const DecodeError e = checkCameraControl(c, on); e != DecodeError::kOk) return e;
+      c.on = on == 1;
+      out.payload = c;
+      return DecodeError::kOk;
+    }
+    case MsgType::kCameraState: {
+      CameraStateMsg s;
+      s.pan_rad = r.f64();
+      s.tilt_rad = r.f64();
+      s.hfov_rad = r.f64();
+      s.last_control_id = r.u32();
+      s.frames_sent = r.u32();
+      s.fps = r.f32();
+      s.width = r.u16();
+      s.height = r.u16();
+      s.quality = r.u8();
+      const uint8_t follow = r.u8();
+      if (!r.zeros(6)) return DecodeError::kBadFlags;
+      if (!std::isfinite(s.pan_rad) || !std::isfinite(s.tilt_rad) || !std::isfinite(s.hfov_rad) ||
+          !std::isfinite(s.fps)) {
+        return DecodeError::kNonFinite;
+      }
+      if (std::abs(s.pan_rad) > kPi || std::abs(s.tilt_rad) > kPi / 2) {
+        return DecodeError::kOutOfRange;
+      }
+      if (!(s.hfov_rad > 0.0 && s.hfov_rad < kPi)) return DecodeError::kOutOfRange;
+      if (!(s.fps > 0.0f && s.fps <= kMaxCameraFps)) return DecodeError::kOutOfRange;
+      if (s.width == 0 || s.height == 0) return DecodeError::kOutOfRange;
+      if (s.quality < kMinJpegQuality || s.quality > kMaxJpegQuality) {
+        return DecodeError::kOutOfRange;
+      }
+      if (follow > 1) return DecodeError::kOutOfRange;
+      s.follow_hand = follow == 1;
+      out.payload = s;
       return DecodeError::kOk;
     }
     default: return DecodeError::kUnsupportedType;

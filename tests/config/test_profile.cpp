@@ -6,6 +6,7 @@
 
 #include "tele/config/profile.hpp"
 #include "tele/core/error.hpp"
+#include "tele/threads/realtime.hpp"
 
 using namespace tele;
 
@@ -64,11 +65,10 @@ delay_ms = 30
 }
 
 TEST_CASE("--set overrides apply in order and are typed by the schema") {
-  const Profile p =
-      loadProfile("default", {"link.delay_ms=20", "link.jitter_ms=0", "link.loss=0.25",
-                              "link.bandwidth_mbps=12.5", "log.level=debug",
-                              "master.phase_align=false", "realtime.haptic_cpus=\"0-1\"",
-                              "fts.bias_N=[0.1, 0.2, 0.3]", "link.delay_ms=21"});
+  const Profile p = loadProfile(
+      "default", {"link.delay_ms=20", "link.jitter_ms=0", "link.loss=0.25",
+                  "link.bandwidth_mbps=12.5", "log.level=debug", "master.phase_align=false",
+                  "threading.cpus=\"0-1\"", "fts.bias_N=[0.1, 0.2, 0.3]", "link.delay_ms=21"});
   CHECK(p.link.to_slave.delay_ms == 21.0);
   CHECK(p.link.to_master.delay_ms == 21.0);
   CHECK(p.link.to_slave.jitter_ms == 0.0);
@@ -76,9 +76,8 @@ TEST_CASE("--set overrides apply in order and are typed by the schema") {
   CHECK(p.link.to_slave.bandwidth_mbps == 12.5);
   CHECK(p.log.level == "debug");
   CHECK_FALSE(p.master.phase_align);
-  CHECK(p.realtime.haptic_cpus == std::vector<int>{0, 1});
-  CHECK(loadProfile("default", {"realtime.haptic_cpus=1"}).realtime.haptic_cpus ==
-        std::vector<int>{1});
+  CHECK(p.threading.cpus == std::vector<int>{0, 1});
+  CHECK(loadProfile("default", {"threading.cpus=1"}).threading.cpus == std::vector<int>{1});
   CHECK(loadProfile("default", {"net.slave_host=localhost"}).net.slave_host == "localhost");
   CHECK(loadProfile("default", {"profile.description=10"}).profile.description == "10");
   CHECK(p.fts.bias_N[2] == 0.3);
@@ -109,7 +108,7 @@ TEST_CASE("each kind of configuration error names the key and the file") {
     CHECK(contains(errorOf("[log]\nlevel = \"loud\"\n"), "is not one of"));
   }
   SUBCASE("bad CPU list") {
-    CHECK(contains(errorOf("[realtime]\nhaptic_cpus = \"zero\"\n"), "realtime.haptic_cpus"));
+    CHECK(contains(errorOf("[threading]\ncpus = \"zero\"\n"), "threading.cpus"));
   }
   SUBCASE("TOML syntax error gives file, line and column") {
     CHECK(contains(errorOf("[link]\ndelay_ms = = 5\n"), "test.toml:2:"));
@@ -137,4 +136,63 @@ TEST_CASE("profiles load from a path, and a missing one is a clear error") {
   CHECK_THROWS_WITH_AS(loadProfile("./nope.toml"), doctest::Contains("nope.toml"), ConfigError);
   CHECK_THROWS_WITH_AS(loadProfile("nosuchname"), doctest::Contains("unknown profile 'nosuchname'"),
                        ConfigError);
+}
+
+TEST_CASE("threading, video and sweep keys") {
+  const Profile d = loadProfile("default");
+  CHECK(d.threading.mode == "multi");
+  CHECK(d.threading.time_slice_us == 0);
+  CHECK(d.slave.threading.mode == "multi");
+  CHECK(d.video.width == 1280);
+  CHECK(d.video.height == 720);
+  CHECK(d.sweep.grid.empty());
+
+  const Profile p =
+      loadProfile("default", {"threading.mode=single", "threading.time_slice_us=500",
+                              "video.fps=2.5", "slave.threading.cpus=1",
+                              "sweep.grid=[\"video.fps=1,2\", \"video.quality=50\"]"});
+  CHECK(p.threading.mode == "single");
+  CHECK(p.threading.time_slice_us == 500);
+  CHECK(p.video.fps == 2.5);
+  CHECK(p.slave.threading.cpus == std::vector<int>{1});
+  CHECK(p.sweep.grid == std::vector<std::string>{"video.fps=1,2", "video.quality=50"});
+  // The dump reads back as the same profile.
+  const Profile back = parseProfile(dumpProfile(p), "dump");
+  CHECK(back.sweep.grid == p.sweep.grid);
+  CHECK(back.threading.mode == "single");
+
+  const Profile paper = loadProfile("sweep-paper");
+  CHECK(paper.threading.cpus == std::vector<int>{0});
+  CHECK(paper.sweep.grid.size() == 3);
+
+  auto refused = [](const std::string& set) {
+    try {
+      (void)loadProfile("default", {set});
+    } catch (const ConfigError& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  CHECK(refused("threading.mode=dual").find("threading.mode") != std::string::npos);
+  CHECK(refused("video.fps=0.1").find("video.fps") != std::string::npos);
+  CHECK(refused("video.quality=101").find("video.quality") != std::string::npos);
+  CHECK(refused("video.width=641").find("video.width") != std::string::npos);
+  CHECK(refused("sweep.grid=3").find("sweep.grid") != std::string::npos);
+  CHECK(refused("net.slave_video_port=47010").find("slave_video_port") != std::string::npos);
+}
+
+TEST_CASE("the slave and the link keep off the master's CPUs by default") {
+  const std::vector<int> online = onlineCpus();
+  REQUIRE_FALSE(online.empty());
+  const Profile free_cpus = loadProfile("default");
+  CHECK(effectiveCpus(free_cpus, "slave").empty());
+  CHECK(effectiveCpus(free_cpus, "link").empty());
+  const Profile pinned = loadProfile("default", {"threading.cpus=" + std::to_string(online[0])});
+  CHECK(effectiveCpus(pinned, "master") == std::vector<int>{online[0]});
+  const std::vector<int> rest(online.begin() + 1, online.end());
+  CHECK(effectiveCpus(pinned, "slave") == rest);
+  CHECK(effectiveCpus(pinned, "link") == rest);
+  // An explicit list wins.
+  const Profile own = loadProfile("default", {"threading.cpus=0", "slave.threading.cpus=0"});
+  CHECK(effectiveCpus(own, "slave") == std::vector<int>{0});
 }

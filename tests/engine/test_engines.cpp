@@ -20,7 +20,7 @@ namespace {
 
 Profile directProfile(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {"link.enabled=false", "net.slave_control_port=0",
-                                   "realtime.lock_memory=false"};
+                                   "net.slave_video_port=0", "realtime.lock_memory=false"};
   sets.insert(sets.end(), extra.begin(), extra.end());
   return loadProfile("default", sets);
 }
@@ -28,9 +28,10 @@ Profile directProfile(std::vector<std::string> extra = {}) {
 // Master and slave in this process, joined directly over loopback.
 struct Session {
   explicit Session(const Profile& p)
-      : profile(p), slave_dev(p), slave(p, slave_dev.arm, slave_dev.fts) {
+      : profile(p), slave_dev(p), slave(p, slave_dev.mirrored, slave_dev.fts, &slave_dev.camera) {
     slave.start();
     profile.net.slave_control_port = slave.controlPort();
+    profile.net.slave_video_port = slave.videoPort();
     master_dev = std::make_unique<SimMasterDevices>(profile);
     master = std::make_unique<MasterEngine>(profile, master_dev->op);
     master->start();
@@ -79,29 +80,102 @@ TEST_CASE("clock sync corrects a slave clock that is far off") {
   CHECK(m["ft_delay_ms"]["p50"].get<double>() > 0.0);
 }
 
-TEST_CASE("the haptic and control loops neither allocate, lock, wait nor write") {
+TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor write") {
   if (!test::rtGuardActive()) {
     MESSAGE("skipped: " << test::rtGuardStatus());
     return;
   }
-  test::rtGuardReset();
-  Session s(directProfile({"log.level=off"}));
-  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
-  const test::RtGuardCounts c = test::rtGuardCounts();
+  // In single mode only the servo steps are real-time sections; the guard checks them too.
+  for (const char* mode : {"multi", "single"}) {
+    CAPTURE(mode);
+    test::rtGuardReset();
+    Session s(directProfile({"log.level=off", std::string("threading.mode=") + mode,
+                             std::string("slave.threading.mode=") + mode, "video.fps=15"}));
+    REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
+    REQUIRE(waitFor([&] { return s.master->status().frames_decoded > 10; }, 20.0));
+    const test::RtGuardCounts c = test::rtGuardCounts();
+    s.stop();
+    CHECK(c.alloc == 0);
+    CHECK(c.dealloc == 0);
+    CHECK(c.lock == 0);
+    CHECK(c.wait == 0);
+    CHECK(c.io == 0);
+    // The guard saw the loops run: thousands of ticks inside real-time sections, and frames
+    // composed by the render stage.
+    const auto m = s.master->metrics();
+    CHECK(m["haptic_ticks"].get<uint64_t>() > 1000);
+    CHECK(m["frames_composed"].get<uint64_t>() > 5);
+  }
+}
+
+TEST_CASE("each threading mode delivers the force and the video") {
+  for (const char* mode : {"single", "multi"}) {
+    CAPTURE(mode);
+    Session s(directProfile({std::string("threading.mode=") + mode,
+                             std::string("slave.threading.mode=") + mode, "video.width=640",
+                             "video.height=480", "video.fps=20", "video.quality=80"}));
+    REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 20; }, 20.0));
+    REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, 20.0));
+    s.stop();
+    const auto m = s.master->metrics();
+    const auto sm = s.slave.metrics();
+    CHECK(m["threading"]["mode"] == mode);
+    CHECK(sm["threading"]["mode"] == mode);
+    CHECK(m["ft_samples_received"].get<uint64_t>() > 1000);
+    CHECK(m["ft_samples_lost"] == 0);
+    CHECK(m["ft_delay_ms"]["p50"].get<double>() < 5.0);  // direct loopback: well under 5 ms
+    CHECK(m["frames_decoded"].get<uint64_t>() >= 20);
+    CHECK(m["video_latency_ms"]["count"].get<uint64_t>() >= 10);
+    CHECK(m["video_latency_ms"]["p50"].get<double>() > 0.0);
+    CHECK(m["decode_ms"]["count"].get<uint64_t>() >= 20);
+    // Loopback loses nothing: every frame sent is decoded, but the last in flight.
+    CHECK(m["frames_decoded"].get<uint64_t>() + 3 >= sm["frames_sent"].get<uint64_t>());
+    CHECK(m["video"]["width"] == 640);
+    const double c = m["compression_rate"].get<double>();
+    CHECK(c > 0.5);
+    CHECK(c < 1.0);
+    CHECK(m["master_cpu_percent"].get<double>() > 0.0);
+  }
+}
+
+TEST_CASE("camera controls reach the slave's camera and come back as its state") {
+  Session s(directProfile(
+      {"video.width=640", "video.height=480", "video.fps=10", "video.follow_hand=false"}));
+  REQUIRE(waitFor([&] { return s.master->status().camera_valid; }, 20.0));
+  const net::CameraStateMsg before = s.master->status().camera;
+  CHECK_FALSE(before.follow_hand);
+
+  net::CameraControlMsg zoom;
+  zoom.op = net::CameraOp::kZoomSteps;
+  zoom.zoom_steps = 3;
+  const uint32_t id = s.master->sendCameraControl(zoom);
+  REQUIRE(id != 0);
+  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id; }, 20.0));
+  CHECK(s.master->status().camera.hfov_rad < before.hfov_rad * 0.8);
+
+  net::CameraControlMsg look;
+  look.op = net::CameraOp::kSetPanTilt;
+  look.pan_rad = 0.2;
+  look.tilt_rad = -0.1;
+  const uint32_t id2 = s.master->sendCameraControl(look);
+  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id2; }, 20.0));
+  CHECK(s.master->status().camera.pan_rad == doctest::Approx(0.2));
+  CHECK(s.master->status().camera.tilt_rad == doctest::Approx(-0.1));
+
+  net::CameraControlMsg follow;
+  follow.op = net::CameraOp::kFollowHand;
+  follow.on = true;
+  const uint32_t id3 = s.master->sendCameraControl(follow);
+  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id3; }, 20.0));
+  CHECK(s.master->status().camera.follow_hand);
   s.stop();
-  CHECK(c.alloc == 0);
-  CHECK(c.dealloc == 0);
-  CHECK(c.lock == 0);
-  CHECK(c.wait == 0);
-  CHECK(c.io == 0);
-  // The guard saw the loops run: thousands of ticks inside real-time sections.
-  CHECK(s.master->metrics()["haptic_ticks"].get<uint64_t>() > 1000);
+  CHECK(s.slave.metrics()["video"]["controls_applied"].get<uint64_t>() == 3);
 }
 
 TEST_CASE("hostile datagrams are counted and never move the arm") {
   Profile p = directProfile();
   SimSlaveDevices dev(p);
-  SlaveEngine slave(p, dev.arm, dev.fts);
+  SlaveEngine slave(p, dev.mirrored, dev.fts, &dev.camera);
   slave.start();
   asio::io_context io;
   net::UdpChannel attacker(io, "127.0.0.1", 0, "attacker");

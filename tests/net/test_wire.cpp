@@ -1,10 +1,12 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <limits>
 #include <memory>
+#include <numbers>
 #include <random>
 #include <vector>
 
@@ -84,6 +86,88 @@ constexpr size_t kVfCodec = kHeaderSize + 28;
 constexpr size_t kVfQuality = kHeaderSize + 29;
 constexpr size_t kVfReserved = kHeaderSize + 30;
 
+CameraControlMsg zoomControl(int16_t steps, uint32_t id = 0x01020304u) {
+  CameraControlMsg c;
+  c.op = CameraOp::kZoomSteps;
+  c.zoom_steps = steps;
+  c.control_id = id;
+  return c;
+}
+
+CameraControlMsg panTiltStepsControl(int16_t pan, int16_t tilt) {
+  CameraControlMsg c;
+  c.op = CameraOp::kPanTiltSteps;
+  c.pan_steps = pan;
+  c.tilt_steps = tilt;
+  c.control_id = 11;
+  return c;
+}
+
+CameraControlMsg setPanTiltControl(double pan_rad, double tilt_rad) {
+  CameraControlMsg c;
+  c.op = CameraOp::kSetPanTilt;
+  c.pan_rad = pan_rad;
+  c.tilt_rad = tilt_rad;
+  c.control_id = 12;
+  return c;
+}
+
+CameraControlMsg followControl(bool on) {
+  CameraControlMsg c;
+  c.op = CameraOp::kFollowHand;
+  c.on = on;
+  c.control_id = 13;
+  return c;
+}
+
+CameraControlMsg setZoomControl(double hfov_rad) {
+  CameraControlMsg c;
+  c.op = CameraOp::kSetZoom;
+  c.hfov_rad = hfov_rad;
+  c.control_id = 14;
+  return c;
+}
+
+CameraStateMsg sampleCameraState() {
+  CameraStateMsg s;
+  s.pan_rad = -0.75;
+  s.tilt_rad = 0.25;
+  s.hfov_rad = 1.0471975511965976;
+  s.follow_hand = true;
+  s.last_control_id = 0xA0B0C0D0u;
+  s.width = 1280;
+  s.height = 720;
+  s.fps = 29.97f;
+  s.quality = 80;
+  s.frames_sent = 0x00FEDCBAu;
+  return s;
+}
+
+// Offset of each kCameraControl field in the datagram.
+constexpr size_t kCcOp = kHeaderSize + 0;
+constexpr size_t kCcOn = kHeaderSize + 1;
+constexpr size_t kCcZoom = kHeaderSize + 2;
+constexpr size_t kCcPan = kHeaderSize + 4;
+constexpr size_t kCcTilt = kHeaderSize + 6;
+constexpr size_t kCcId = kHeaderSize + 8;
+constexpr size_t kCcReserved = kHeaderSize + 12;
+constexpr size_t kCcPanRad = kHeaderSize + 16;
+constexpr size_t kCcTiltRad = kHeaderSize + 24;
+constexpr size_t kCcHfov = kHeaderSize + 32;
+
+// Offset of each kCameraState field in the datagram.
+constexpr size_t kCsPan = kHeaderSize + 0;
+constexpr size_t kCsTilt = kHeaderSize + 8;
+constexpr size_t kCsHfov = kHeaderSize + 16;
+constexpr size_t kCsControlId = kHeaderSize + 24;
+constexpr size_t kCsFrames = kHeaderSize + 28;
+constexpr size_t kCsFps = kHeaderSize + 32;
+constexpr size_t kCsWidth = kHeaderSize + 36;
+constexpr size_t kCsHeight = kHeaderSize + 38;
+constexpr size_t kCsQuality = kHeaderSize + 40;
+constexpr size_t kCsFollow = kHeaderSize + 41;
+constexpr size_t kCsReserved = kHeaderSize + 42;
+
 void putU16(std::vector<uint8_t>& b, size_t at, uint16_t v) {
   b[at] = static_cast<uint8_t>(v);
   b[at + 1] = static_cast<uint8_t>(v >> 8);
@@ -91,6 +175,31 @@ void putU16(std::vector<uint8_t>& b, size_t at, uint16_t v) {
 
 void putU32(std::vector<uint8_t>& b, size_t at, uint32_t v) {
   for (size_t i = 0; i < 4; ++i) b[at + i] = static_cast<uint8_t>(v >> (8 * i));
+}
+
+void putF32(std::vector<uint8_t>& b, size_t at, float v) {
+  putU32(b, at, std::bit_cast<uint32_t>(v));
+}
+
+void putF64(std::vector<uint8_t>& b, size_t at, double v) {
+  const auto u = std::bit_cast<uint64_t>(v);
+  for (size_t i = 0; i < 8; ++i) b[at + i] = static_cast<uint8_t>(u >> (8 * i));
+}
+
+uint16_t getU16(const std::vector<uint8_t>& b, size_t at) {
+  return static_cast<uint16_t>(b[at] | (b[at + 1] << 8));
+}
+
+uint32_t getU32(const std::vector<uint8_t>& b, size_t at) {
+  uint32_t v = 0;
+  for (size_t i = 0; i < 4; ++i) v |= static_cast<uint32_t>(b[at + i]) << (8 * i);
+  return v;
+}
+
+double getF64(const std::vector<uint8_t>& b, size_t at) {
+  uint64_t u = 0;
+  for (size_t i = 0; i < 8; ++i) u |= static_cast<uint64_t>(b[at + i]) << (8 * i);
+  return std::bit_cast<double>(u);
 }
 
 }  // namespace
@@ -103,6 +212,8 @@ TEST_CASE("every message type round-trips exactly") {
       ClockPingMsg{5, 1'000'000'000'123},
       ClockPongMsg{5, 1'000'000'000'123, 2'000'000'000'000, 2'000'000'000'050},
       sampleVideo(),
+      zoomControl(-3),
+      sampleCameraState(),
   };
   for (const auto& p : payloads) {
     const auto b = encoded(p, 0xFFFFFFFEu, -7);
@@ -335,8 +446,14 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
     b[5] = 200;
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
-    b[5] = static_cast<uint8_t>(MsgType::kCameraControl);
+    b[5] = static_cast<uint8_t>(MsgType::kMotionReport);  // reserved for a later version
     CHECK(decodeBytes(b) == DecodeError::kUnsupportedType);
+    CHECK(payloadSize(MsgType::kMotionReport) == 0);
+    // Camera messages are carried: a command's bytes labelled as one fail on size, not type.
+    b[5] = static_cast<uint8_t>(MsgType::kCameraControl);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b[5] = static_cast<uint8_t>(MsgType::kCameraState);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
   }
   SUBCASE("flags and reserved bits") {
     auto b = good;
@@ -399,11 +516,300 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
   }
 }
 
+TEST_CASE("camera controls round-trip for every op with the documented layout") {
+  CHECK(typeOf(zoomControl(1)) == MsgType::kCameraControl);
+  CHECK(payloadSize(MsgType::kCameraControl) == kCameraControlSize);
+  CHECK(kCameraControlSize == 40);
+
+  const auto b = encoded(panTiltStepsControl(-1000, 7), 5, 6);
+  REQUIRE(b.size() == kHeaderSize + kCameraControlSize);
+  CHECK(b[5] == 17);
+  CHECK(b[12] == kCameraControlSize);  // payload length
+  CHECK(b[kCcOp] == 2);
+  CHECK(b[kCcOn] == 0);
+  CHECK(getU16(b, kCcPan) == static_cast<uint16_t>(-1000));  // two's complement, little-endian
+  CHECK(getU16(b, kCcTilt) == 7);
+  CHECK(getU32(b, kCcId) == 11);
+  CHECK(std::all_of(b.begin() + kCcReserved, b.begin() + kCcReserved + 4,
+                    [](uint8_t x) { return x == 0; }));
+  const auto z = encoded(setZoomControl(0.5));
+  CHECK(getF64(z, kCcHfov) == 0.5);
+  const auto pt = encoded(setPanTiltControl(-1.25, 0.5));
+  CHECK(getF64(pt, kCcPanRad) == -1.25);
+  CHECK(getF64(pt, kCcTiltRad) == 0.5);
+  CHECK(encoded(followControl(true))[kCcOn] == 1);
+  CHECK(getU16(encoded(zoomControl(-100)), kCcZoom) == static_cast<uint16_t>(-100));
+
+  const std::vector<CameraControlMsg> controls = {
+      zoomControl(100, 0xFFFFFFFFu),
+      zoomControl(-100, 0),
+      zoomControl(0),
+      panTiltStepsControl(1000, -1000),
+      panTiltStepsControl(-3, 2),
+      setPanTiltControl(std::numbers::pi, -std::numbers::pi / 2),
+      setPanTiltControl(-0.1, 0.2),
+      followControl(true),
+      followControl(false),
+      setZoomControl(1e-6),
+      setZoomControl(std::nextafter(std::numbers::pi, 0.0)),
+  };
+  for (const auto& c : controls) {
+    CAPTURE(static_cast<int>(c.op));
+    Message m;
+    REQUIRE(decode(encoded(c, 77, 88), m) == DecodeError::kOk);
+    CHECK(m.header.type == MsgType::kCameraControl);
+    CHECK(m.header.seq == 77);
+    CHECK(m.header.sender_ns == 88);
+    REQUIRE(std::holds_alternative<CameraControlMsg>(m.payload));
+    const auto& d = std::get<CameraControlMsg>(m.payload);
+    CHECK(d.op == c.op);
+    CHECK(d.zoom_steps == c.zoom_steps);
+    CHECK(d.pan_steps == c.pan_steps);
+    CHECK(d.tilt_steps == c.tilt_steps);
+    CHECK(d.pan_rad == c.pan_rad);
+    CHECK(d.tilt_rad == c.tilt_rad);
+    CHECK(d.hfov_rad == c.hfov_rad);
+    CHECK(d.on == c.on);
+    CHECK(d.control_id == c.control_id);
+  }
+}
+
+TEST_CASE("camera state round-trips with the documented layout") {
+  CHECK(typeOf(sampleCameraState()) == MsgType::kCameraState);
+  CHECK(payloadSize(MsgType::kCameraState) == kCameraStateSize);
+  CHECK(kCameraStateSize == 48);
+
+  const CameraStateMsg s = sampleCameraState();
+  const auto b = encoded(s, 9, -9);
+  REQUIRE(b.size() == kHeaderSize + kCameraStateSize);
+  CHECK(b[5] == 18);
+  CHECK(b[12] == kCameraStateSize);
+  CHECK(getF64(b, kCsPan) == s.pan_rad);
+  CHECK(getF64(b, kCsTilt) == s.tilt_rad);
+  CHECK(getF64(b, kCsHfov) == s.hfov_rad);
+  CHECK(getU32(b, kCsControlId) == s.last_control_id);
+  CHECK(getU32(b, kCsFrames) == s.frames_sent);
+  CHECK(getU32(b, kCsFps) == std::bit_cast<uint32_t>(s.fps));
+  CHECK(getU16(b, kCsWidth) == 1280);
+  CHECK(getU16(b, kCsHeight) == 720);
+  CHECK(b[kCsQuality] == 80);
+  CHECK(b[kCsFollow] == 1);
+  CHECK(std::all_of(b.begin() + kCsReserved, b.end(), [](uint8_t x) { return x == 0; }));
+
+  Message m;
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  CHECK(m.header.type == MsgType::kCameraState);
+  CHECK(m.header.seq == 9);
+  CHECK(m.header.sender_ns == -9);
+  REQUIRE(std::holds_alternative<CameraStateMsg>(m.payload));
+  const auto& d = std::get<CameraStateMsg>(m.payload);
+  CHECK(d.pan_rad == s.pan_rad);
+  CHECK(d.tilt_rad == s.tilt_rad);
+  CHECK(d.hfov_rad == s.hfov_rad);
+  CHECK(d.follow_hand == s.follow_hand);
+  CHECK(d.last_control_id == s.last_control_id);
+  CHECK(d.width == s.width);
+  CHECK(d.height == s.height);
+  CHECK(d.fps == s.fps);
+  CHECK(d.quality == s.quality);
+  CHECK(d.frames_sent == s.frames_sent);
+
+  SUBCASE("range limits are inclusive where documented") {
+    CameraStateMsg e = s;
+    e.pan_rad = -std::numbers::pi;
+    e.tilt_rad = std::numbers::pi / 2;
+    e.fps = kMaxCameraFps;
+    e.quality = 1;
+    e.follow_hand = false;
+    e.width = 1;
+    e.height = 0xFFFF;
+    CHECK(decodeBytes(encoded(e)) == DecodeError::kOk);
+    e.quality = 100;
+    CHECK(decodeBytes(encoded(e)) == DecodeError::kOk);
+  }
+}
+
+TEST_CASE("malformed camera controls are rejected with their reasons") {
+  SUBCASE("wrong payload size") {
+    auto b = encoded(zoomControl(1));
+    b.push_back(0);
+    putU16(b, 12, static_cast<uint16_t>(kCameraControlSize + 1));
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b.resize(b.size() - 2);
+    putU16(b, 12, static_cast<uint16_t>(kCameraControlSize - 1));
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    // A camera state's 48 bytes labelled as a control.
+    b = encoded(sampleCameraState());
+    b[5] = static_cast<uint8_t>(MsgType::kCameraControl);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+  }
+  SUBCASE("nonzero reserved bytes") {
+    for (size_t i = 0; i < 4; ++i) {
+      auto b = encoded(zoomControl(1));
+      b[kCcReserved + i] = 0x01;
+      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    }
+  }
+  SUBCASE("non-finite numbers") {
+    for (const double bad :
+         {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+          -std::numeric_limits<double>::infinity()}) {
+      CHECK(decodeBytes(encoded(setPanTiltControl(bad, 0.0))) == DecodeError::kNonFinite);
+      CHECK(decodeBytes(encoded(setPanTiltControl(0.0, bad))) == DecodeError::kNonFinite);
+      CHECK(decodeBytes(encoded(setZoomControl(bad))) == DecodeError::kNonFinite);
+      // Even in a field the op does not use.
+      CameraControlMsg c = zoomControl(1);
+      c.hfov_rad = bad;
+      CHECK(decodeBytes(encoded(c)) == DecodeError::kNonFinite);
+    }
+  }
+  SUBCASE("unknown op") {
+    auto b = encoded(zoomControl(1));
+    for (const int op : {0, 6, 17, 255}) {
+      CAPTURE(op);
+      b[kCcOp] = static_cast<uint8_t>(op);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+  }
+  SUBCASE("steps out of range") {
+    CHECK(decodeBytes(encoded(zoomControl(101))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(zoomControl(-101))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(zoomControl(std::numeric_limits<int16_t>::min()))) ==
+          DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(panTiltStepsControl(1001, 0))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(panTiltStepsControl(0, -1001))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(panTiltStepsControl(std::numeric_limits<int16_t>::min(), 0))) ==
+          DecodeError::kOutOfRange);
+  }
+  SUBCASE("angles out of range") {
+    const double pi = std::numbers::pi;
+    CHECK(decodeBytes(encoded(setPanTiltControl(std::nextafter(pi, 4.0), 0.0))) ==
+          DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(setPanTiltControl(-3.2, 0.0))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(setPanTiltControl(0.0, pi / 2 + 1e-9))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(setPanTiltControl(0.0, -2.0))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(setZoomControl(0.0))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(setZoomControl(-0.5))) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(setZoomControl(pi))) == DecodeError::kOutOfRange);
+  }
+  SUBCASE("on flag not 0 or 1") {
+    auto b = encoded(followControl(true));
+    b[kCcOn] = 2;
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+  }
+  SUBCASE("fields the op does not use must be zero") {
+    CameraControlMsg c = zoomControl(1);
+    c.pan_steps = 1;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = panTiltStepsControl(1, 1);
+    c.zoom_steps = 1;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = panTiltStepsControl(1, 1);
+    c.pan_rad = 0.1;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = setPanTiltControl(0.1, 0.1);
+    c.tilt_steps = -1;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = setPanTiltControl(0.1, 0.1);
+    c.hfov_rad = 1.0;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = setZoomControl(1.0);
+    c.tilt_rad = 0.1;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = setZoomControl(1.0);
+    c.on = true;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    c = followControl(false);
+    c.zoom_steps = 2;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOutOfRange);
+    // -0.0 is zero.
+    c = zoomControl(1);
+    c.pan_rad = -0.0;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kOk);
+  }
+}
+
+TEST_CASE("malformed camera states are rejected with their reasons") {
+  const auto good = encoded(sampleCameraState());
+  REQUIRE(decodeBytes(good) == DecodeError::kOk);
+  SUBCASE("wrong payload size") {
+    auto b = good;
+    b.pop_back();
+    putU16(b, 12, static_cast<uint16_t>(kCameraStateSize - 1));
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = encoded(zoomControl(1));  // a control's 40 bytes labelled as a state
+    b[5] = static_cast<uint8_t>(MsgType::kCameraState);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = good;
+    b.pop_back();  // length field left at 48
+    CHECK(decodeBytes(b) == DecodeError::kLengthMismatch);
+  }
+  SUBCASE("nonzero reserved bytes") {
+    for (size_t i = 0; i < 6; ++i) {
+      auto b = good;
+      b[kCsReserved + i] = 0x80;
+      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    }
+  }
+  SUBCASE("non-finite numbers") {
+    for (const size_t at : {kCsPan, kCsTilt, kCsHfov}) {
+      auto b = good;
+      putF64(b, at, std::numeric_limits<double>::quiet_NaN());
+      CHECK(decodeBytes(b) == DecodeError::kNonFinite);
+      putF64(b, at, -std::numeric_limits<double>::infinity());
+      CHECK(decodeBytes(b) == DecodeError::kNonFinite);
+    }
+    auto b = good;
+    putF32(b, kCsFps, std::numeric_limits<float>::quiet_NaN());
+    CHECK(decodeBytes(b) == DecodeError::kNonFinite);
+    putF32(b, kCsFps, std::numeric_limits<float>::infinity());
+    CHECK(decodeBytes(b) == DecodeError::kNonFinite);
+  }
+  SUBCASE("values out of range") {
+    const double pi = std::numbers::pi;
+    auto b = good;
+    putF64(b, kCsPan, std::nextafter(pi, 4.0));
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    b = good;
+    putF64(b, kCsTilt, -pi / 2 - 1e-9);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    for (const double hfov : {0.0, -0.1, pi, 4.0}) {
+      b = good;
+      putF64(b, kCsHfov, hfov);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+    for (const float fps : {0.0f, -30.0f, std::nextafter(kMaxCameraFps, 2000.0f)}) {
+      b = good;
+      putF32(b, kCsFps, fps);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+    b = good;
+    putU16(b, kCsWidth, 0);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    b = good;
+    putU16(b, kCsHeight, 0);
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    for (const int q : {0, 101, 255}) {
+      b = good;
+      b[kCsQuality] = static_cast<uint8_t>(q);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+    b = good;
+    b[kCsFollow] = 2;
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+  }
+}
+
 TEST_CASE("random and mutated input never reads out of bounds and is always classified") {
   std::mt19937_64 rng(1234);
-  const std::vector<std::vector<uint8_t>> seeds = {
-      encoded(sampleCommand()), encoded(sampleFt()), encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
-      encoded(ClockPongMsg{1, 2, 3, 4}), encoded(sampleVideo())};
+  const std::vector<std::vector<uint8_t>> seeds = {encoded(sampleCommand()),
+                                                   encoded(sampleFt()),
+                                                   encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
+                                                   encoded(ClockPongMsg{1, 2, 3, 4}),
+                                                   encoded(sampleVideo()),
+                                                   encoded(zoomControl(5)),
+                                                   encoded(setPanTiltControl(0.5, -0.25)),
+                                                   encoded(sampleCameraState())};
   RejectCounters counts;
   for (int i = 0; i < 200000; ++i) {
     std::vector<uint8_t> b = seeds[static_cast<size_t>(i) % seeds.size()];

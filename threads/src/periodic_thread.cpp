@@ -8,8 +8,11 @@
 
 namespace tele {
 
-PeriodicThread::PeriodicThread(RealtimeConfig cfg, int64_t period_ns, Tick tick)
-    : cfg_(std::move(cfg)), period_ns_(period_ns), tick_(std::move(tick)) {}
+PeriodicThread::PeriodicThread(RealtimeConfig cfg, int64_t period_ns, Tick tick, bool realtime_tick)
+    : cfg_(std::move(cfg)),
+      period_ns_(period_ns),
+      tick_(std::move(tick)),
+      realtime_tick_(realtime_tick) {}
 
 PeriodicThread::~PeriodicThread() {
   stop();
@@ -57,7 +60,7 @@ void PeriodicThread::run() {
     const int64_t wake = nowNs();
     wake_latency_.record(wake - deadline);
 
-    setRealtimeSection(true);
+    setRealtimeSection(realtime_tick_);
     const int64_t shift = tick_(TickInfo{deadline, wake, index});
     setRealtimeSection(false);
     ticks_.store(++index, std::memory_order_relaxed);

@@ -104,6 +104,17 @@ void prefaultStack(size_t bytes) {
   for (size_t i = 0; i < bytes; i += 4096) buf[i] = 0;
 }
 
+std::vector<int> onlineCpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  std::vector<int> cpus;
+  if (sched_getaffinity(0, sizeof(set), &set) != 0) return cpus;
+  for (int c = 0; c < CPU_SETSIZE; ++c) {
+    if (CPU_ISSET(c, &set)) cpus.push_back(c);
+  }
+  return cpus;
+}
+
 std::vector<int> parseCpuList(const std::string& text, const std::string& what) {
   std::vector<int> cpus;
   if (text.empty()) return cpus;

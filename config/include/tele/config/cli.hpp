@@ -1,5 +1,5 @@
 // Command-line options every tele executable shares: --profile, --set, --duration,
-// --metrics-out, --print-profile; and the one-line error path of main().
+// --metrics-out, --print-profile, --threading; and the one-line error path of main().
 //
 //   CLI::App app{"tele-slave"};
 //   tele::CommonArgs args;
@@ -22,9 +22,16 @@ struct CommonArgs {
   double duration_s = 0.0;  // 0: until SIGINT/SIGTERM
   std::string metrics_out;
   bool print_profile = false;
+  std::string threading;  // --threading: applied after the --set overrides
 
   // Loads the profile with the overrides. Throws tele::ConfigError.
-  [[nodiscard]] Profile load() const { return loadProfile(profile, sets); }
+  [[nodiscard]] Profile load() const { return loadProfile(profile, overrides()); }
+  // The --set overrides, then --threading's.
+  [[nodiscard]] std::vector<std::string> overrides() const {
+    std::vector<std::string> all = sets;
+    if (!threading.empty()) all.push_back("threading.mode=" + threading);
+    return all;
+  }
 };
 
 void addCommonOptions(CLI::App& app, CommonArgs& args);

@@ -37,10 +37,13 @@ inline net::LinkDirectionParams defaultLinkDirection() {
 }
 
 struct LinkConfig {
-  bool enabled = true;             // false: the master talks to the slave directly
-  std::string host = "127.0.0.1";  // where tele-link listens
-  uint16_t master_port = 47020;    // master-facing port of the control channel
+  bool enabled = true;                 // false: the master talks to the slave directly
+  std::string host = "127.0.0.1";      // where tele-link listens
+  uint16_t master_port = 47020;        // master-facing port of the control channel
+  uint16_t master_video_port = 47021;  // master-facing port of the video channel
   uint64_t seed = 1;
+  int priority = 70;      // relay thread, SCHED_FIFO
+  std::vector<int> cpus;  // empty: any CPU but the master's threading.cpus (see effectiveCpus)
   // Resolved per direction from the [link] keys and their [link.to_slave] / [link.to_master]
   // overrides.
   net::LinkDirectionParams to_slave = defaultLinkDirection();
@@ -52,6 +55,8 @@ struct NetConfig {
   uint16_t slave_control_port = 47010;
   std::string master_host = "127.0.0.1";  // the master binds here
   uint16_t master_control_port = 0;       // 0: any free port
+  uint16_t slave_video_port = 47011;      // the slave's camera stream leaves from here
+  uint16_t master_video_port = 0;         // the master receives video here; 0: any free port
   double heartbeat_ms = 20.0;
   double clock_sync_ms = 100.0;
   double link_timeout_ms = 100.0;  // no valid datagram for this long: link state "down"
@@ -60,13 +65,58 @@ struct NetConfig {
 struct RealtimeSettings {
   bool enforce = false;  // a refused priority, affinity or mlockall is fatal
   bool lock_memory = true;
-  int cpu_dma_latency_us = 0;    // PM QoS limit on CPU idle exit latency; -1: no request
-  int haptic_priority = 80;      // master haptic loop, SCHED_FIFO
-  int control_priority = 80;     // slave control loop
-  int receive_priority = 60;     // network-receive threads
-  int link_priority = 70;        // tele-link relay thread
-  std::vector<int> haptic_cpus;  // empty: any CPU
-  std::vector<int> control_cpus;
+  int cpu_dma_latency_us = 0;  // PM QoS limit on CPU idle exit latency; -1: no request
+};
+
+// How the master processes what it receives (the paper's policy switch), [threading].
+//   single: one thread does everything in arrival order: receive, reassemble, decode, haptic
+//           servo, render; time_slice_us bounds one non-haptic step before the haptic device is
+//           serviced again (0: whole frames, as the paper did).
+//   multi:  dedicated haptic, network-receive, video-receive, decode and render threads joined
+//           by SPSC rings, each blocking when it has nothing to do; time_slice_us is how long
+//           the decode thread runs before it yields the CPU (0: whole frames).
+// Priorities are SCHED_FIFO (0: SCHED_OTHER). In single mode the one thread has haptic_priority.
+struct ThreadingConfig {
+  std::string mode = "multi";
+  int time_slice_us = 0;
+  std::vector<int> cpus;  // every thread of the master; empty: any CPU
+  int haptic_priority = 80;
+  int receive_priority = 70;  // control socket: FT samples, clock sync
+  int video_priority = 50;    // video socket: fragments, reassembly
+  int render_priority = 40;
+  int decode_priority = 30;
+};
+
+// The slave's counterpart, [slave.threading]: single runs control, receive and the camera
+// (capture, encode, send) on one thread; multi gives each its own. The camera step is whole
+// frames in either mode; time_slice_us is kept for symmetry and reported.
+struct SlaveThreadingConfig {
+  std::string mode = "multi";
+  int time_slice_us = 0;
+  std::vector<int> cpus;  // empty: any CPU but the master's threading.cpus (see effectiveCpus)
+  int control_priority = 80;
+  int receive_priority = 70;
+  int camera_priority = 0;  // SCHED_OTHER: rendering and encoding yield to everything else
+};
+
+// The camera stream, [video]: the slave captures and encodes, the master decodes and renders.
+struct VideoConfig {
+  bool enabled = true;
+  int width = 1280;
+  int height = 720;
+  double fps = 10.0;  // 0.5..60, fractional allowed
+  int quality = 90;   // JPEG 1..100
+  bool follow_hand = true;
+  double render_hz = 60.0;          // master's compositor rate
+  int reassembly_slots = 4;         // frames being reassembled at once
+  double frame_timeout_ms = 500.0;  // an incomplete frame is dropped after this long
+};
+
+// A latency sweep's grid, [sweep]: read by tele-sweep (perf/).
+struct SweepConfig {
+  std::vector<std::string> grid;  // "key=v1,v2,..." per axis; "resolution=WxH,..." sets both
+  double duration_s = 10.0;       // per run
+  int repeats = 1;
 };
 
 struct MasterConfig {
@@ -86,6 +136,7 @@ struct MasterConfig {
 struct SlaveConfig {
   double control_rate_hz = 1000.0;
   double clock_offset_ms = 0.0;  // simulated clock offset of the slave machine
+  SlaveThreadingConfig threading;
 };
 
 struct ArmConfig {
@@ -128,13 +179,21 @@ struct Profile {
   LinkConfig link;
   NetConfig net;
   RealtimeSettings realtime;
+  ThreadingConfig threading;
+  VideoConfig video;
   MasterConfig master;
   SlaveConfig slave;
   ArmConfig arm;
   FtsConfig fts;
   OperatorConfig op;
   LogConfig log;
+  SweepConfig sweep;
 };
+
+// The CPUs a process of `side` ("master", "slave" or "link") runs on: its own list when set;
+// for the slave and the link, when the master is pinned (threading.cpus) and theirs is empty,
+// every online CPU but the master's (unless that leaves none). Empty: any CPU.
+std::vector<int> effectiveCpus(const Profile& p, const std::string& side);
 
 // Loads a profile by name (compiled in) or path (contains '/' or ends in .toml), then applies
 // `overrides` ("section.key=value"). Throws tele::ConfigError.

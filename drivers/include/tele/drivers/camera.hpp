@@ -64,6 +64,8 @@ class Camera {
   virtual void panTiltSteps(int pan_steps, int tilt_steps) noexcept = 0;
   // Turns to absolute angles from the home direction, within the limits; ends follow-hand.
   virtual void setPanTilt(double pan_rad, double tilt_rad) noexcept = 0;
+  // Absolute horizontal field of view, clamped to the zoom range.
+  virtual void setHfov(double hfov_rad) noexcept = 0;
   // Follow-hand: pan and tilt track the hand (rate-limited) to keep it near the image centre.
   virtual void setFollowHand(bool on) noexcept = 0;
   [[nodiscard]] virtual CameraState state() const noexcept = 0;

@@ -10,6 +10,8 @@
 //   tele::JointVector q2; bool ok = k.inverse(X, q, q2);   // nearest solution to q
 #pragma once
 
+#include <array>
+
 #include "tele/core/types.hpp"
 
 namespace tele {
@@ -35,6 +37,9 @@ class ArmKinematics {
   [[nodiscard]] Pose forward(const JointVector& q) const noexcept;
   // Sensor (flange) pose in the base frame. Real-time safe.
   [[nodiscard]] Pose sensorPose(const JointVector& q) const noexcept;
+  // Points along the arm in the base frame: base, shoulder, elbow, wrist centre, flange, tool
+  // point. Real-time safe.
+  [[nodiscard]] std::array<Vec3, 6> jointPositions(const JointVector& q) const noexcept;
   // The IK solution within limits nearest to q_seed; false when none exists. Real-time safe.
   [[nodiscard]] bool inverse(const Pose& X_base_hand, const JointVector& q_seed,
                              JointVector& q_out) const noexcept;

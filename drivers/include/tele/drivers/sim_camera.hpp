@@ -81,7 +81,7 @@ class SimCamera final : public Camera {
   void setFollowHand(bool on) noexcept override;
   [[nodiscard]] CameraState state() const noexcept override { return state_; }
   // Absolute field of view, clamped to the zoom range. Real-time safe.
-  void setHfov(double hfov_rad) noexcept;
+  void setHfov(double hfov_rad) noexcept override;
   // Advances the follow-hand motion to now_ns without rendering (capture() does it too).
   // Real-time safe.
   void update(int64_t now_ns) noexcept;

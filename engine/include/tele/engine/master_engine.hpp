@@ -9,7 +9,13 @@
 //   net-rx   Asio on the control socket: decodes and validates every datagram, pushes FT
 //            samples (in order only) into the SPSC ring, answers clock sync, tracks the link;
 //            sends heartbeats and clock pings on timers.
+//   video-rx Asio on the video socket: reassembles frames, queues them for the decoder.
+//   decode   decodes the newest queued JPEG into a preallocated frame pool; asleep when idle.
+//   render   periodic at video.render_hz: composes the newest frame with the VR arm view.
 //   rt-log   drains the haptic thread's lock-free log ring.
+// That is threading.mode = "multi". With "single", one thread (at the haptic rate) does it all
+// in arrival order: receive both sockets, servo the haptic device, decode (a time slice of
+// threading.time_slice_us, or whole frames with 0), render when due: the paper's method.
 //
 // An integrator constructs it with its own HapticDevice and a Profile, and reads metrics():
 //
@@ -26,6 +32,7 @@
 
 #include "tele/config/profile.hpp"
 #include "tele/drivers/haptic_device.hpp"
+#include "tele/net/wire.hpp"
 
 namespace tele {
 
@@ -38,9 +45,14 @@ struct MasterStatus {
   double rtt_ms = 0.0;
   double clock_offset_ms = 0.0;
   bool clock_synced = false;
-  std::string link_state;  // "connecting", "up", "down"
-  double ft_age_ms = 0.0;  // age of the newest FT sample (master clock)
-  uint64_t ft_lost = 0;    // since start
+  std::string link_state;             // "connecting", "up", "down"
+  double ft_age_ms = 0.0;             // age of the newest FT sample (master clock)
+  uint64_t ft_lost = 0;               // since start
+  std::string threading;              // "single" or "multi"
+  uint64_t frames_decoded = 0;        // since start
+  double video_latency_ms_p50 = 0.0;  // capture to composed, window
+  bool camera_valid = false;          // a camera state has arrived
+  net::CameraStateMsg camera;         // the slave camera's newest state
 };
 
 class MasterEngine {
@@ -65,6 +77,13 @@ class MasterEngine {
   [[nodiscard]] nlohmann::json metrics() const;
   // The local port of the control socket (after start()).
   [[nodiscard]] uint16_t controlPort() const;
+  // The local port of the video socket (after start(); 0 with video.enabled false).
+  [[nodiscard]] uint16_t videoPort() const;
+
+  // Sends a camera control (zoom, pan/tilt, follow-hand) to the slave's camera; returns its
+  // control id (echoed in status().camera.last_control_id once applied), 0 when not running or
+  // not sent. Thread-safe; not for the haptic loop.
+  uint32_t sendCameraControl(net::CameraControlMsg control);
 
  public:
   struct Impl;

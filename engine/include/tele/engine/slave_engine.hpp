@@ -5,9 +5,14 @@
 //   control  periodic at slave.control_rate_hz (SCHED_FIFO): takes the newest command from the
 //            receive ring and hands it to the arm, steps the arm, samples the FTS at its rate and
 //            sends each sample at once; real-time safe after start.
-//   net-rx   Asio on the control socket: decodes and validates every datagram, pushes commands
-//            (in order only) into the SPSC ring, answers clock pings at once, learns the
-//            master's address, sends heartbeats carrying the hand pose.
+//   net-rx   Asio on the control and video sockets: decodes and validates every datagram,
+//            pushes commands (in order only) into the SPSC ring, answers clock pings at once,
+//            learns the master's addresses, queues camera controls, sends heartbeats carrying
+//            the hand pose and the camera state.
+//   camera   periodic at video.fps (SCHED_OTHER by default): applies camera controls,
+//            captures, encodes (TurboJPEG) and sends the frame as fragments on the video socket.
+// slave.threading.mode = "single" runs all three in the control thread's tick, in that order
+// (receive, control, camera when a frame is due): the paper's single-thread method.
 //
 //   tele::SlaveEngine slave(profile, my_arm, my_fts);
 //   slave.start(); ... slave.stop();
@@ -19,6 +24,7 @@
 #include <string>
 
 #include "tele/config/profile.hpp"
+#include "tele/drivers/camera.hpp"
 #include "tele/drivers/force_torque_sensor.hpp"
 #include "tele/drivers/robot_arm.hpp"
 
@@ -35,8 +41,10 @@ struct SlaveStatus {
 
 class SlaveEngine {
  public:
-  // `arm` and `fts` must outlive the engine.
-  SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts);
+  // `arm`, `fts` and `camera` must outlive the engine. Without a camera (or with
+  // video.enabled false) no video is sent. Throws tele::ConfigError on inconsistent settings.
+  SlaveEngine(const Profile& profile, RobotArm& arm, ForceTorqueSensor& fts,
+              Camera* camera = nullptr);
   ~SlaveEngine();
   SlaveEngine(const SlaveEngine&) = delete;
   SlaveEngine& operator=(const SlaveEngine&) = delete;
@@ -52,6 +60,8 @@ class SlaveEngine {
   // running, use status().
   [[nodiscard]] nlohmann::json metrics() const;
   [[nodiscard]] uint16_t controlPort() const;
+  // The local port of the video socket (after start(); 0 without a camera).
+  [[nodiscard]] uint16_t videoPort() const;
 
  public:
   struct Impl;

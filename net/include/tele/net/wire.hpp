@@ -2,6 +2,7 @@
 //
 // Every datagram is one message: a 24-byte header, then a payload whose size is fixed per type,
 // except kVideoFragment: a fixed 32-byte fragment header followed by the fragment's bytes.
+// Reserved bytes are written as zero and rejected (kBadFlags) when they are not.
 //
 //   offset size  field
 //        0    4  magic 'T','E','L','E'
@@ -30,6 +31,36 @@
 //       29    1  quality (encoder setting, 0..255, not checked)
 //       30    2  reserved (0)
 //       32       fragment bytes, to the end of the datagram (offset + size <= frame bytes)
+//
+// kCameraControl payload (40 bytes, master -> slave, on the control socket). Fields the op does
+// not use must be zero; doubles must be finite:
+//
+//   offset size  field
+//        0    1  op (CameraOp, 1..5)
+//        1    1  on (0 or 1; kFollowHand)
+//        2    2  zoom steps, int16 (kZoomSteps; |v| <= kMaxCameraZoomSteps)
+//        4    2  pan steps, int16 (kPanTiltSteps; |v| <= kMaxCameraPanTiltSteps)
+//        6    2  tilt steps, int16 (kPanTiltSteps; |v| <= kMaxCameraPanTiltSteps)
+//        8    4  control id
+//       12    4  reserved (0)
+//       16    8  pan, rad (kSetPanTilt; |v| <= pi)
+//       24    8  tilt, rad (kSetPanTilt; |v| <= pi/2)
+//       32    8  horizontal field of view, rad (kSetZoom; 0 < v < pi)
+//
+// kCameraState payload (48 bytes, slave -> master, on the control socket):
+//
+//   offset size  field
+//        0    8  pan, rad (|v| <= pi)
+//        8    8  tilt, rad (|v| <= pi/2)
+//       16    8  horizontal field of view, rad (0 < v < pi)
+//       24    4  last control id applied
+//       28    4  frames sent
+//       32    4  frame rate, float32 (frames/s, 0 < v <= kMaxCameraFps)
+//       36    2  width (px, > 0)
+//       38    2  height (px, > 0)
+//       40    1  JPEG quality (1..100)
+//       41    1  follow hand (0 or 1)
+//       42    6  reserved (0)
 //
 // Decoding is hostile-input safe: every read is bounds-checked, and each rejected datagram gets
 // one DecodeError reason, which receivers count (RejectCounters) and report in their metrics.
@@ -64,6 +95,15 @@ inline constexpr size_t kMaxVideoFragmentData =
     kMaxDatagram - kHeaderSize - kVideoFragmentFixedSize;
 // Largest encoded video frame the protocol describes (16 MiB); larger frame_bytes are rejected.
 inline constexpr uint32_t kMaxFrameBytes = 16u << 20;
+// Payload sizes of the camera messages (bytes).
+inline constexpr size_t kCameraControlSize = 40;
+inline constexpr size_t kCameraStateSize = 48;
+// Largest |zoom_steps| in one CameraControlMsg.
+inline constexpr int16_t kMaxCameraZoomSteps = 100;
+// Largest |pan_steps| and |tilt_steps| in one CameraControlMsg.
+inline constexpr int16_t kMaxCameraPanTiltSteps = 1000;
+// Highest frame rate a CameraStateMsg may report (frames/s).
+inline constexpr float kMaxCameraFps = 1000.0f;
 
 enum class MsgType : uint8_t {
   kCommand = 1,         // master -> slave: hand target and buttons
@@ -72,9 +112,9 @@ enum class MsgType : uint8_t {
   kClockPing = 4,       // master -> slave: clock-sync request (t1)
   kClockPong = 5,       // slave -> master: clock-sync reply (t1, t2, t3)
   kVideoFragment = 16,  // slave -> master: a slice of one encoded camera frame
-  // Reserved for later protocol versions; rejected as kUnsupportedType by version 1.
-  kCameraControl = 17,
-  kCameraState = 18,
+  kCameraControl = 17,  // master -> slave: one camera control (zoom, pan/tilt, follow-hand)
+  kCameraState = 18,    // slave -> master: what the camera is doing now
+  // Reserved for a later protocol version; rejected as kUnsupportedType by version 1.
   kMotionReport = 19,
 };
 
@@ -135,9 +175,46 @@ struct VideoFragmentMsg {
   std::span<const uint8_t> data;
 };
 
+enum class CameraOp : uint8_t {
+  kZoomSteps = 1,     // zoom by zoom_steps (> 0: in)
+  kPanTiltSteps = 2,  // pan by pan_steps (> 0: left) and tilt by tilt_steps (> 0: up)
+  kSetPanTilt = 3,    // turn to pan_rad, tilt_rad from the home direction
+  kFollowHand = 4,    // follow-hand mode on or off
+  kSetZoom = 5,       // set the horizontal field of view to hfov_rad
+};
+
+// One camera control, master -> slave. Only the fields of `op` are meaningful; the others must be
+// zero (the decoder rejects a message that sets them, as kOutOfRange). Angles as in
+// tele::CameraState: from the camera's home direction, pan > 0 to the left, tilt > 0 up.
+struct CameraControlMsg {
+  CameraOp op = CameraOp::kZoomSteps;
+  int16_t zoom_steps = 0;   // kZoomSteps: > 0 zooms in (|v| <= kMaxCameraZoomSteps)
+  int16_t pan_steps = 0;    // kPanTiltSteps: > 0 pans left (|v| <= kMaxCameraPanTiltSteps)
+  int16_t tilt_steps = 0;   // kPanTiltSteps: > 0 tilts up (|v| <= kMaxCameraPanTiltSteps)
+  double pan_rad = 0.0;     // kSetPanTilt: absolute (rad, |v| <= pi)
+  double tilt_rad = 0.0;    // kSetPanTilt: absolute (rad, |v| <= pi/2)
+  double hfov_rad = 0.0;    // kSetZoom: horizontal field of view (rad, 0 < v < pi)
+  bool on = false;          // kFollowHand: true turns follow-hand on
+  uint32_t control_id = 0;  // any value; echoed as CameraStateMsg::last_control_id once applied
+};
+
+// What the slave's camera is doing now, slave -> master.
+struct CameraStateMsg {
+  double pan_rad = 0.0;   // from the home direction, > 0 left (rad, |v| <= pi)
+  double tilt_rad = 0.0;  // from the home direction, > 0 up (rad, |v| <= pi/2)
+  double hfov_rad = 0.0;  // horizontal field of view (rad, 0 < v < pi)
+  bool follow_hand = false;
+  uint32_t last_control_id = 0;  // control_id of the newest CameraControlMsg applied
+  uint16_t width = 0;            // px, > 0
+  uint16_t height = 0;           // px, > 0
+  float fps = 0.0f;              // configured frame rate (frames/s, 0 < v <= kMaxCameraFps)
+  uint8_t quality = 0;           // JPEG quality, 1..100
+  uint32_t frames_sent = 0;      // frames sent since the camera started (wraps)
+};
+
 // New alternatives are appended, so that the index of each existing one stays.
 using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
-                             VideoFragmentMsg>;
+                             VideoFragmentMsg, CameraControlMsg, CameraStateMsg>;
 
 struct Message {
   Header header;
@@ -176,8 +253,8 @@ MsgType typeOf(const Payload& p) noexcept;
 // Encodes one message into `out` (at least kHeaderSize + payload bytes, for a VideoFragmentMsg
 // the fixed part plus its data, which is copied and must not overlap `out`); returns the size
 // written, or 0 when `out` is too small or the datagram would exceed kMaxDatagram. Field values
-// are not checked (a bad VideoFragmentMsg encodes but will not decode). The type written is
-// typeOf(p); h.type is not used. Real-time safe.
+// are not checked (a bad VideoFragmentMsg or CameraControlMsg encodes but will not decode). The
+// type written is typeOf(p); h.type is not used. Real-time safe.
 size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcept;
 
 // Payload size of each type, 0 for types version 1 does not carry. For kVideoFragment it is the

@@ -36,7 +36,9 @@ class PeriodicThread {
   // Return value: phase shift in ns added to all later deadlines (0 to keep the phase).
   using Tick = std::function<int64_t(const TickInfo&)>;
 
-  PeriodicThread(RealtimeConfig cfg, int64_t period_ns, Tick tick);
+  // realtime_tick: the tick runs inside a real-time section (inRealtimeSection(), which the
+  // tests' guard checks); false for periodic work that may allocate, such as a camera.
+  PeriodicThread(RealtimeConfig cfg, int64_t period_ns, Tick tick, bool realtime_tick = true);
   ~PeriodicThread();
   PeriodicThread(const PeriodicThread&) = delete;
   PeriodicThread& operator=(const PeriodicThread&) = delete;
@@ -60,6 +62,7 @@ class PeriodicThread {
   RealtimeConfig cfg_;
   int64_t period_ns_;
   Tick tick_;
+  bool realtime_tick_;
   std::thread thread_;
   std::atomic<bool> running_{false};
   std::atomic<int> setup_state_{0};  // 0 pending, 1 done, 2 failed

@@ -56,6 +56,9 @@ void prefaultStack(size_t bytes = 256 * 1024);
 // Parses a CPU list such as "0", "0,1" or "0-3". Throws tele::ConfigError naming `what`.
 std::vector<int> parseCpuList(const std::string& text, const std::string& what);
 
+// The CPUs this process may run on (its affinity mask at the time of the call), ascending.
+std::vector<int> onlineCpus();
+
 // Real-time section marker: true on a thread while it runs its real-time loop body. Tests
 // interpose malloc and mutex calls and fail when they happen inside a section.
 bool inRealtimeSection() noexcept;

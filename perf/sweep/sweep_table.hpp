@@ -1,0 +1,69 @@
+// The results table of a latency sweep (tele-sweep): the figures of one run read from its
+// master.json, one row per grid point with the median over the point's repeats, and the CSV
+// text of the table (sweep.csv).
+//
+//   std::vector<tele::sweep::RunMetrics> runs = {tele::sweep::readRunMetrics(master_json)};
+//   tele::sweep::Row row = tele::sweep::makeRow(point, profile, runs);
+//   std::string csv = tele::sweep::renderCsv({row}, tele::sweep::csvColumns(axes));
+//
+// A key missing from master.json reads as NaN and prints as an empty CSV field: the tool keeps
+// working while the engines add figures. Not real-time.
+#pragma once
+
+#include <map>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include "sweep_grid.hpp"
+#include "tele/config/profile.hpp"
+
+namespace tele::sweep {
+
+// The columns every sweep.csv starts with, in this order.
+const std::vector<std::string>& requiredColumns();
+
+// The numeric figures of one run, by column name (ft_delay_ms_p50, frames_decoded, ...); NaN for
+// a key that master.json lacks or that is not a number.
+struct RunMetrics {
+  std::map<std::string, double> values;
+};
+// Never throws on a missing or mistyped key.
+RunMetrics readRunMetrics(const nlohmann::json& master);
+
+// The median of the finite values of `v`; NaN when there is none.
+double median(std::vector<double> v);
+
+// One row of sweep.csv: a grid point, its effective settings and its medians.
+struct Row {
+  Point point;
+  std::map<std::string, std::string> text;  // threading, cpus, point, and extra axis columns
+  std::map<std::string, double> numbers;    // every numeric column; NaN when unknown
+
+  // The numeric column `name`, or NaN.
+  [[nodiscard]] double number(const std::string& name) const;
+};
+
+// The row of `point`, whose effective profile is `p`, from the metrics of its repeats: medians
+// of each figure, then compression_rate = 1 - jpeg_bytes_mean / (width * height * 3) and
+// ft_excess = FT delay - the emulated one-way delay towards the master.
+Row makeRow(const Point& point, const Profile& p, const std::vector<RunMetrics>& runs);
+
+// The columns of sweep.csv for a grid: requiredColumns(), then point, a column for each axis key
+// not already shown (e.g. link.jitter_ms), then the extra figures.
+std::vector<std::string> csvColumns(const std::vector<Axis>& axes);
+
+// One CSV field, quoted (RFC 4180) when it holds a comma, a quote, a line break or an edge space.
+std::string csvField(std::string_view s);
+// A number as a CSV field: empty for NaN or infinity, no trailing zeros.
+std::string csvNumber(double v);
+// The fields joined by commas, each through csvField, with a final newline.
+std::string csvLine(const std::vector<std::string>& fields);
+// The inverse of csvLine for one line (without its newline).
+std::vector<std::string> parseCsvLine(std::string_view line);
+
+// The whole CSV: the header line, then one line per row.
+std::string renderCsv(const std::vector<Row>& rows, const std::vector<std::string>& columns);
+
+}  // namespace tele::sweep
