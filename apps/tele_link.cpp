@@ -42,7 +42,8 @@ int main(int argc, char** argv) {
     cfg.seed = p.link.seed;
     cfg.channels.push_back(
         {"control", p.link.master_port,
-         tele::net::resolvePeer(p.net.slave_host, p.net.slave_control_port, "slave")});
+         tele::net::resolvePeer(p.net.slave_host, p.net.slave_control_port, "slave"),
+         p.link.control_priority});
     if (p.video.enabled) {
       cfg.channels.push_back(
           {"video", p.link.master_video_port,

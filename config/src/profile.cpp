@@ -226,6 +226,8 @@ const std::vector<KeyDef>& schema() {
         "link.priority", 0, 99, [](Profile & p) -> auto& { return p.link.priority; }));
     k.push_back(cpus(
         "link.cpus", [](Profile & p) -> auto& { return p.link.cpus; }));
+    k.push_back(boolean(
+        "link.control_priority", [](Profile & p) -> auto& { return p.link.control_priority; }));
     addLinkDirectionKeys(k, "link.", true, true);
     addLinkDirectionKeys(k, "link.to_slave.", true, false);
     addLinkDirectionKeys(k, "link.to_master.", false, true);

@@ -38,7 +38,8 @@ int64_t LinkShaper::bottleneckDeparture(int64_t arrival_ns, size_t bytes) {
   return depart;
 }
 
-int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& release_ns) {
+int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& release_ns,
+                      bool priority) {
   ++stats_.received;
   stats_.bytes_received += bytes;
   // Random loss, before the bottleneck.
@@ -47,7 +48,7 @@ int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& 
     return 0;
   }
   // Bottleneck queue: forget datagrams that have left it, tail-drop when it is full.
-  if (bytes_per_ns_ > 0.0) {
+  if (bytes_per_ns_ > 0.0 && !priority) {
     while (!queued_.empty() && queued_.front().first <= arrival_ns) {
       queued_bytes_ -= queued_.front().second;
       queued_.pop_front();
@@ -57,7 +58,7 @@ int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& 
       return 0;
     }
   }
-  const int64_t depart = bottleneckDeparture(arrival_ns, bytes);
+  const int64_t depart = priority ? arrival_ns : bottleneckDeparture(arrival_ns, bytes);
   if (depart > arrival_ns) {
     queued_.emplace_back(depart, bytes);
     queued_bytes_ += bytes;
@@ -67,12 +68,13 @@ int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& 
   if (p_.jitter_ms > 0.0) delay_ms += p_.jitter_ms * std::clamp(gauss_(rng_), -3.0, 3.0);
   int64_t release = depart + msToNs(std::max(delay_ms, 0.0));
   // Order is kept unless this datagram is picked to be overtaken.
+  int64_t& last_release = last_fifo_release_ns_[priority ? 1 : 0];
   if (p_.reorder > 0.0 && uniform_(rng_) < p_.reorder) {
-    release = std::max(release, last_fifo_release_ns_) + msToNs(p_.reorder_ms);
+    release = std::max(release, last_release) + msToNs(p_.reorder_ms);
     ++stats_.reordered;
   } else {
-    release = std::max(release, last_fifo_release_ns_);
-    last_fifo_release_ns_ = release;
+    release = std::max(release, last_release);
+    last_release = release;
   }
   release_ns[0] = release;
   int n = 1;
@@ -151,7 +153,7 @@ void LinkRelay::onDatagram(size_t channel, bool to_slave, std::span<const uint8_
                            int64_t t_ns) {
   LinkShaper& shaper = to_slave ? to_slave_ : to_master_;
   std::array<int64_t, 2> release{};
-  const int n = shaper.admit(t_ns, d.size(), release);
+  const int n = shaper.admit(t_ns, d.size(), release, channels_[channel].spec.priority);
   for (int i = 0; i < n; ++i) {
     const size_t b = takeBuffer();
     buffers_[b].assign(d.begin(), d.end());

@@ -338,12 +338,20 @@ int main(int argc, char** argv) {
         for (const auto& f : expected) {
           if (why.empty() && !fs::exists(dir / f)) why = "tele-demo wrote no " + f;
         }
+        nlohmann::json master;
+        if (why.empty()) {
+          try {
+            master = tele::readJsonFile((dir / "master.json").string());
+          } catch (const tele::Error& err) {
+            why = err.what();
+          }
+        }
         if (!why.empty()) {
           finish("failed: run " + run_name);
           throw tele::Error("run " + run_name + " (" + pt.describe() + ") failed: " + why +
                             "; log: " + log.string());
         }
-        runs.push_back(sw::readRunMetrics(tele::readJsonFile((dir / "master.json").string())));
+        runs.push_back(sw::readRunMetrics(master));
 
         // Progress: this run's FT delay, and the time left at the mean pace so far.
         ++done;

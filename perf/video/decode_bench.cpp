@@ -1,9 +1,12 @@
 // JPEG decode per frame on the master: bare TurboJPEG (tjDecompress2, the baseline), JpegDecoder,
-// SlicedJpegDecoder whole-frame, and SlicedJpegDecoder in step() slices of 500 µs and 100 µs, on
-// SimCamera frames at 1280x720 and 1920x1080 encoded at quality 50 and 95 by JpegEncoder. After
-// the runs it prints each variant's per-frame real and CPU time against the baseline's (medians
-// when run with repetitions). The sliced runs also count the steps per frame, the first step's time
-// (it runs jpeg_start_decompress) and how far steps overran their deadline.
+// SlicedJpegDecoder whole-frame, and SlicedJpegDecoder in step() slices of 500 µs, 100 µs and 0
+// (a deadline always passed: one libjpeg call per step), on SimCamera frames at 1280x720 and
+// 1920x1080 encoded at quality 50 and 95 by JpegEncoder. After the runs it prints each variant's
+// per-frame real and CPU time and their ratios to the baseline's (medians when run with
+// repetitions). The sliced runs also count the steps per frame, the first step's time (it runs
+// jpeg_start_decompress) and the p50/p99/max of how late the other steps returned after their
+// deadline; BM_FirstStep times begin() plus a first step whose deadline has already passed, the
+// shortest a frame's first slice can be.
 //
 //   decode_bench --benchmark_repetitions=5 --benchmark_report_aggregates_only=true
 #include <benchmark/benchmark.h>
@@ -34,6 +37,9 @@ using tele::video::SliceStatus;
 constexpr int kSizes[][2] = {{1280, 720}, {1920, 1080}};
 constexpr int kQualities[] = {50, 95};
 constexpr const char* kBaseline = "BM_TjDecompress2";
+// Rows of the ratio table, in this order whatever order the runs came in.
+constexpr const char* kVariants[] = {kBaseline,        "BM_JpegDecoder", "BM_SlicedWhole",
+                                     "BM_Sliced<500>", "BM_Sliced<100>", "BM_Sliced<0>"};
 
 // One SimCamera frame (arm at home in the standard cell, sensor noise on), JPEG-encoded.
 struct EncodedFrame {
@@ -127,8 +133,17 @@ void BM_SlicedWhole(benchmark::State& state) {
   }
 }
 
+// Percentile q (0..1) of the samples, which it sorts; 0 when there are none.
+double percentileUs(std::vector<int64_t>& samples_ns, double q) {
+  if (samples_ns.empty()) return 0.0;
+  std::sort(samples_ns.begin(), samples_ns.end());
+  const auto i = static_cast<size_t>(q * static_cast<double>(samples_ns.size() - 1));
+  return tele::nsToUs(samples_ns[i]);
+}
+
 // (d) SlicedJpegDecoder in step() slices of kSliceUs until the frame is done, as the
-// single-thread master runs it (without the haptic work between the slices).
+// single-thread master runs it (without the haptic work between the slices). kSliceUs = 0 gives
+// every step a deadline already passed: one jpeg_read_scanlines call each, the finest slicing.
 template <int64_t kSliceUs>
 void BM_Sliced(benchmark::State& state) {
   EncodedFrame f;
@@ -137,9 +152,10 @@ void BM_Sliced(benchmark::State& state) {
   RgbFrame out(f.width, f.height);
   int64_t steps = 0;
   int64_t first_step_ns = 0;
-  int64_t overrun_max_ns = 0;
-  int64_t overrun_sum_ns = 0;
-  int64_t overruns = 0;
+  // How late each step that stopped for its deadline returned (for kSliceUs = 0: how long it
+  // took), kept in memory reserved here so that recording does not allocate.
+  std::vector<int64_t> late_ns;
+  late_ns.reserve(size_t{1} << 21);
   for (auto _ : state) {
     if (dec.begin(f.jpeg, out) != JpegStatus::kOk) {
       state.SkipWithError(dec.lastError());
@@ -149,19 +165,15 @@ void BM_Sliced(benchmark::State& state) {
     bool first = true;
     while (s == SliceStatus::kInProgress) {
       const int64_t start_ns = tele::nowNs();
-      const int64_t deadline_ns = start_ns + kSliceUs * tele::kNsPerUs;
+      const int64_t deadline_ns = kSliceUs == 0 ? 0 : start_ns + kSliceUs * tele::kNsPerUs;
       s = dec.step(deadline_ns);
       const int64_t end_ns = tele::nowNs();
       ++steps;
       if (first) first_step_ns += end_ns - start_ns;
-      first = false;
-      // A step that stopped for its deadline: how late it returned.
-      if (s == SliceStatus::kInProgress) {
-        const int64_t late_ns = std::max<int64_t>(0, end_ns - deadline_ns);
-        overrun_max_ns = std::max(overrun_max_ns, late_ns);
-        overrun_sum_ns += late_ns;
-        ++overruns;
+      if (s == SliceStatus::kInProgress && !first && late_ns.size() < late_ns.capacity()) {
+        late_ns.push_back(end_ns - std::max(deadline_ns, start_ns));
       }
+      first = false;
     }
     if (s != SliceStatus::kDone) {
       state.SkipWithError(dec.lastError());
@@ -173,9 +185,9 @@ void BM_Sliced(benchmark::State& state) {
   const double frames = static_cast<double>(std::max<int64_t>(1, state.iterations()));
   state.counters["steps"] = static_cast<double>(steps) / frames;
   state.counters["first_step_us"] = tele::nsToUs(first_step_ns) / frames;
-  state.counters["overrun_max_us"] = tele::nsToUs(overrun_max_ns);
-  state.counters["overrun_mean_us"] =
-      overruns > 0 ? tele::nsToUs(overrun_sum_ns) / static_cast<double>(overruns) : 0.0;
+  state.counters["late_p50_us"] = percentileUs(late_ns, 0.5);
+  state.counters["late_p99_us"] = percentileUs(late_ns, 0.99);
+  state.counters["late_max_us"] = percentileUs(late_ns, 1.0);
 }
 
 // What a frame's first slice cannot go below: begin() (the header) and a first step() with its
@@ -216,6 +228,7 @@ BENCHMARK(BM_JpegDecoder)->Apply(frameArgs);
 BENCHMARK(BM_SlicedWhole)->Apply(frameArgs);
 BENCHMARK_TEMPLATE(BM_Sliced, 500)->Apply(frameArgs);
 BENCHMARK_TEMPLATE(BM_Sliced, 100)->Apply(frameArgs);
+BENCHMARK_TEMPLATE(BM_Sliced, 0)->Apply(frameArgs);
 BENCHMARK(BM_FirstStep)->Apply(frameArgs);
 
 // The console output, then a table of each variant's per-frame time over the baseline's: the
@@ -230,15 +243,8 @@ class RatioReporter : public benchmark::ConsoleReporter {
       const bool single = r.run_type == Run::RT_Iteration && r.repetitions <= 1;
       const bool median = r.run_type == Run::RT_Aggregate && r.aggregate_name == "median";
       if (r.error_occurred || !(single || median)) continue;
-      const std::string& variant = r.run_name.function_name;
-      if (variant == "BM_FirstStep") continue;  // not a whole frame
-      if (std::find(variants_.begin(), variants_.end(), variant) == variants_.end()) {
-        variants_.push_back(variant);
-      }
-      if (std::find(labels_.begin(), labels_.end(), r.report_label) == labels_.end()) {
-        labels_.push_back(r.report_label);
-      }
-      times_us_[{r.report_label, variant}] = {r.GetAdjustedRealTime(), r.GetAdjustedCPUTime()};
+      times_us_[{r.report_label, r.run_name.function_name}] = {r.GetAdjustedRealTime(),
+                                                               r.GetAdjustedCPUTime()};
     }
   }
 
@@ -247,26 +253,33 @@ class RatioReporter : public benchmark::ConsoleReporter {
     std::FILE* out = stdout;
     std::fprintf(out, "\nPer frame, real / CPU time in us, and their ratios to bare %s:\n",
                  kBaseline);
-    for (const std::string& label : labels_) {
-      const auto base = times_us_.find({label, kBaseline});
-      if (base == times_us_.end() || base->second.first <= 0.0 || base->second.second <= 0.0) {
-        continue;
-      }
-      for (const std::string& v : variants_) {
-        const auto t = times_us_.find({label, v});
-        if (t == times_us_.end()) continue;
-        std::fprintf(out, "  %-16s %-18s %8.0f / %8.0f   %.3f / %.3f\n", label.c_str(), v.c_str(),
-                     t->second.first, t->second.second, t->second.first / base->second.first,
-                     t->second.second / base->second.second);
+    for (const auto& size : kSizes) {
+      for (const int q : kQualities) {
+        printRatios(out, std::to_string(size[0]) + "x" + std::to_string(size[1]) + " q" +
+                             std::to_string(q));
       }
     }
     std::fflush(out);
   }
 
  private:
-  std::vector<std::string> variants_;
-  std::vector<std::string> labels_;
-  std::map<std::pair<std::string, std::string>, std::pair<double, double>> times_us_;  // real, CPU
+  // One table block: each variant's times for the frame `label` over the baseline's.
+  void printRatios(std::FILE* out, const std::string& label) const {
+    const auto base = times_us_.find({label, kBaseline});
+    if (base == times_us_.end() || base->second.first <= 0.0 || base->second.second <= 0.0) {
+      return;
+    }
+    for (const char* v : kVariants) {
+      const auto t = times_us_.find({label, v});
+      if (t == times_us_.end()) continue;
+      std::fprintf(out, "  %-16s %-16s %8.0f / %8.0f   %.3f / %.3f\n", label.c_str(), v,
+                   t->second.first, t->second.second, t->second.first / base->second.first,
+                   t->second.second / base->second.second);
+    }
+  }
+
+  // (frame label, benchmark) -> (real, CPU) time per frame, us.
+  std::map<std::pair<std::string, std::string>, std::pair<double, double>> times_us_;
 };
 
 }  // namespace

@@ -51,7 +51,9 @@ std::string demoCommand(const std::string& dir, double delay_ms, uint16_t slave_
   return kBin + "/tele-demo --duration " + std::to_string(duration_s) + " --metrics-dir " + dir +
          " --set link.delay_ms=" + std::to_string(delay_ms) + " --set link.jitter_ms=0" +
          " --set net.slave_control_port=" + std::to_string(slave_port) +
-         " --set link.master_port=" + std::to_string(link_port);
+         " --set link.master_port=" + std::to_string(link_port) +
+         " --set net.slave_video_port=" + std::to_string(freePort()) +
+         " --set link.master_video_port=" + std::to_string(freePort());
 }
 
 }  // namespace
@@ -80,6 +82,35 @@ TEST_CASE("the measured FT delay follows the configured link delay (5 ms vs 20 m
     CHECK(p50[i] < delays[i] + 2.0);
   }
   CHECK(p50[1] - p50[0] == doctest::Approx(15.0).epsilon(0.1));  // 15 +- 1.5 ms
+}
+
+TEST_CASE("each threading mode carries force and video through the link, processes apart") {
+  const std::string base = (fs::temp_directory_path() / "tele_it_threading").string();
+  fs::remove_all(base);
+  for (const std::string mode : {"single", "multi"}) {
+    CAPTURE(mode);
+    const std::string dir = base + "/" + mode;
+    const RunResult r = run(demoCommand(dir, 5.0, freePort(), freePort(), 5.0) + " --threading " +
+                            mode + " --set video.width=640 --set video.height=480" +
+                            " --set video.fps=10 --set link.bandwidth_mbps=200");
+    INFO(r.output);
+    REQUIRE(r.code == 0);
+    const auto m = tele::readJsonFile(dir + "/master.json");
+    const auto s = tele::readJsonFile(dir + "/slave.json");
+    const auto l = tele::readJsonFile(dir + "/link.json");
+    CHECK(m["threading"]["mode"] == mode);
+    CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() > 2000);
+    CHECK(m["ft_samples_lost"] == 0);
+    CHECK(m["ft_delay_ms"]["p50"].get<double>() < 5.0 + 2.0);
+    CHECK(s["frames_sent"].get<uint64_t>() >= 30);
+    CHECK(m["frames_decoded"].get<uint64_t>() + 3 >= s["frames_sent"].get<uint64_t>());
+    CHECK(m["video_latency_ms"]["p50"].get<double>() > 5.0);  // at least the link's delay
+    CHECK(m["video_latency_ms"]["p50"].get<double>() < 200.0);
+    // The video went through the link emulator's video channel.
+    CHECK(l["to_master"]["bytes_forwarded"].get<uint64_t>() >
+          30 * m["jpeg_bytes_mean"].get<double>());
+    CHECK(r.output.find("Video 640x480") != std::string::npos);
+  }
 }
 
 TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing crashes") {
@@ -166,10 +197,12 @@ TEST_CASE("SIGINT and SIGTERM stop each executable cleanly, with its metrics wri
        {Case{"tele-slave", "INT"}, Case{"tele-link", "TERM"}, Case{"tele-master", "INT"}}) {
     const std::string out = dir + "/" + c.exe + ".json";
     // --preserve-status: the exit code is the program's own, not timeout's.
-    const RunResult r =
-        run("timeout --preserve-status -s " + c.signal + " 2 " + kBin + "/" + c.exe +
-            " --set net.slave_control_port=" + port +
-            " --set link.master_port=" + std::to_string(freePort()) + " --metrics-out " + out);
+    const RunResult r = run("timeout --preserve-status -s " + c.signal + " 2 " + kBin + "/" +
+                            c.exe + " --set net.slave_control_port=" + port +
+                            " --set link.master_port=" + std::to_string(freePort()) +
+                            " --set net.slave_video_port=" + std::to_string(freePort()) +
+                            " --set link.master_video_port=" + std::to_string(freePort()) +
+                            " --metrics-out " + out);
     INFO(c.exe << ": " << r.output);
     CHECK(r.code == 0);
     CHECK(r.output.find(": ready") != std::string::npos);

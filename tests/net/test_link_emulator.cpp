@@ -251,3 +251,29 @@ TEST_CASE("foreign senders cannot divert the way back to the master") {
   CHECK(at_master == 61);  // every reply, the intruder's included, went to the master
   CHECK(at_intruder == 0);
 }
+
+TEST_CASE("priority datagrams pass a bandwidth bottleneck ahead of queued bulk") {
+  tele::net::LinkDirectionParams p;
+  p.delay_ms = 5.0;
+  p.bandwidth_mbps = 10.0;  // 1250 bytes per ms
+  p.burst_kb = 2.0;
+  p.queue_kb = 1024.0;
+  tele::net::LinkShaper shaper(p, 1);
+  std::array<int64_t, 2> r{};
+  // A 100 kB video burst at t = 0 needs about 80 ms through the bottleneck.
+  int64_t last_bulk = 0;
+  for (int i = 0; i < 70; ++i) {
+    REQUIRE(shaper.admit(0, 1400, r) == 1);
+    last_bulk = r[0];
+  }
+  CHECK(last_bulk > tele::msToNs(70));
+  // A control datagram right after it leaves with the propagation delay only.
+  REQUIRE(shaper.admit(tele::msToNs(1), 100, r, true) == 1);
+  CHECK(r[0] == tele::msToNs(6));
+  // Without priority it waits behind the burst.
+  REQUIRE(shaper.admit(tele::msToNs(1), 100, r, false) == 1);
+  CHECK(r[0] > last_bulk);
+  // Each class keeps its own order.
+  REQUIRE(shaper.admit(tele::msToNs(2), 100, r, true) == 1);
+  CHECK(r[0] == tele::msToNs(7));
+}

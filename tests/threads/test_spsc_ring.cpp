@@ -6,6 +6,7 @@
 #include <thread>
 
 #include "tele/core/clock.hpp"
+#include "tele/threads/doorbell.hpp"
 #include "tele/threads/spsc_ring.hpp"
 
 namespace {
@@ -134,4 +135,41 @@ TEST_CASE("spsc ring: two threads stream 10 million sequence numbers in order") 
   CHECK(out_of_order == 0);
   CHECK(first_bad_index == kCount);
   CHECK_FALSE(ring.tryPop(v));  // nothing extra, nothing duplicated
+}
+
+TEST_CASE("a consumer asleep on the doorbell wakes for every push and sleeps when idle") {
+  SpscRing<uint64_t> ring(8);
+  tele::Doorbell bell;
+  std::atomic<bool> done{false};
+  std::atomic<uint64_t> received{0};
+  std::atomic<uint64_t> wakeups{0};
+  std::thread consumer([&] {
+    uint64_t expected = 1;
+    while (!done.load()) {
+      const uint32_t ticket = bell.ticket();
+      uint64_t v = 0;
+      while (ring.tryPop(v)) {
+        CHECK(v == expected);
+        ++expected;
+        received.fetch_add(1);
+      }
+      bell.waitPast(ticket);
+      wakeups.fetch_add(1);
+    }
+  });
+  // Items pushed one at a time, each followed by a ring, all arrive in order.
+  for (uint64_t i = 1; i <= 1000; ++i) {
+    while (!ring.tryPush(i)) std::this_thread::yield();
+    bell.ring();
+  }
+  const int64_t deadline = tele::nowNs() + kStreamTimeoutNs;
+  while (received.load() < 1000 && tele::nowNs() < deadline) std::this_thread::yield();
+  CHECK(received.load() == 1000);
+  // Idle: no ring, no wake-up (the consumer is blocked, not spinning).
+  const uint64_t w = wakeups.load();
+  std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  CHECK(wakeups.load() == w);
+  done.store(true);
+  bell.ring();
+  consumer.join();
 }

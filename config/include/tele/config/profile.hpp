@@ -42,7 +42,8 @@ struct LinkConfig {
   uint16_t master_port = 47020;        // master-facing port of the control channel
   uint16_t master_video_port = 47021;  // master-facing port of the video channel
   uint64_t seed = 1;
-  int priority = 70;      // relay thread, SCHED_FIFO
+  int priority = 70;             // relay thread, SCHED_FIFO
+  bool control_priority = true;  // control datagrams pass the bandwidth bottleneck before video
   std::vector<int> cpus;  // empty: any CPU but the master's threading.cpus (see effectiveCpus)
   // Resolved per direction from the [link] keys and their [link.to_slave] / [link.to_master]
   // overrides.

@@ -58,8 +58,12 @@ class LinkShaper {
   LinkShaper(const LinkDirectionParams& params, uint64_t seed);
 
   // Fate of a datagram of `bytes` arriving at `arrival_ns`: fills `release_ns` with the times at
-  // which copies leave the link and returns how many (0: dropped, 2: duplicated).
-  int admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& release_ns);
+  // which copies leave the link and returns how many (0: dropped, 2: duplicated). A `priority`
+  // datagram (the control channel: commands, FT samples, clock sync) passes the bottleneck ahead
+  // of the queue, as a strict-priority (DiffServ EF) class would; its few bytes are not charged
+  // to the cap. Order is kept within each class.
+  int admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& release_ns,
+            bool priority = false);
 
   [[nodiscard]] const LinkDirectionStats& stats() const noexcept { return stats_; }
   [[nodiscard]] LinkDirectionStats& stats() noexcept { return stats_; }
@@ -82,15 +86,16 @@ class LinkShaper {
   int64_t free_at_ns_ = 0;
   std::deque<std::pair<int64_t, size_t>> queued_;  // (departure, bytes) still in the queue
   size_t queued_bytes_ = 0;
-  int64_t last_fifo_release_ns_ = 0;
+  std::array<int64_t, 2> last_fifo_release_ns_{};  // per class: [0] bulk, [1] priority
   LinkDirectionStats stats_;
   Histogram delay_ns_;
 };
 
 struct LinkChannelSpec {
-  std::string name;               // "control", later "video"
+  std::string name;               // "control", "video"
   uint16_t master_side_port = 0;  // where the master sends; 0 picks a free port
   PeerAddress slave;              // where the link forwards to
+  bool priority = false;          // strict priority at the bottleneck (LinkShaper::admit)
 };
 
 struct LinkRelayConfig {

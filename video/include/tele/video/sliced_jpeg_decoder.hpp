@@ -4,23 +4,30 @@
 // between them (sched_yield on the multi-thread decode thread). decode() does a whole frame at
 // once.
 //
-// The output is the same as JpegDecoder::decode's, byte for byte: the same libjpeg-turbo and the
-// same parameters as TurboJPEG's tjDecompress2 (accurate integer DCT, fancy upsampling, RGB),
-// stopping at the first libjpeg warning and at 500 progressive scans (TJFLAG_STOPONWARNING |
-// TJFLAG_LIMITSCANS). Input is hostile: never read outside its span; anything that is not a
-// complete, valid JPEG is refused as kCorrupt, without crashing.
+// The output is JpegDecoder::decode's, byte for byte: the same libjpeg-turbo with tjDecompress2's
+// parameters (accurate integer DCT, fancy upsampling, RGB), stopping at the first libjpeg warning
+// and at 500 progressive scans (as TJFLAG_STOPONWARNING | TJFLAG_LIMITSCANS). Input is hostile:
+// nothing is read outside its span, and whatever libjpeg finds truncated or damaged is refused as
+// kCorrupt (JPEG has no checksum: damage inside the entropy-coded data can still decode to wrong
+// pixels). Every error returns libjpeg to its start state, so a damaged stream never spoils the
+// next one.
 //
-// Real-time: step() is bounded, not allocation-free. libjpeg mallocs each image's working memory
-// in begin() (the header's tables) and in the first step() (jpeg_start_decompress) and frees it in
-// the last one; the steps in between allocate nothing (test_video counts them). A step overruns
-// its deadline by at most one libjpeg row group (1 or 2 rows for the camera's 4:4:4 / 4:2:0,
-// about 10-30 µs at 1920 wide); the first step also runs jpeg_start_decompress, which for a
-// progressive JPEG decodes every scan at once (the camera's encoder never makes those).
+// Real-time: step() is bounded but not allocation-free. For each image libjpeg mallocs in begin()
+// (1 block: the header's tables) and in the first step() (6 for 720p 4:2:0:
+// jpeg_start_decompress's working memory), and frees them all in the last step() (or abort());
+// the steps in between make no allocation, lock or I/O (test_video counts them). A step returns
+// within one jpeg_read_scanlines call of its deadline: most calls take 1-2 µs (upsampling and
+// colour conversion of 1-4 rows), but every 16 rows (8 for 4:4:4) one also decodes the next band,
+// about 30-165 µs from 720p q50 to 1080p q95 (p90-p99 on a 2 vCPU Zen 4 VM), so keep that margin
+// before the deadline that matters. The first step also runs jpeg_start_decompress (25-90 µs with
+// its first band), which for a progressive JPEG decodes every scan at once (the camera's encoder
+// never makes those).
 //
 //   tele::video::SlicedJpegDecoder dec;           // set-up: allocates libjpeg's state
 //   tele::video::RgbFrame frame(1920, 1080);
 //   if (dec.begin(jpeg, frame) == tele::video::JpegStatus::kOk) {
-//     while (dec.step(tele::nowNs() + 500 * tele::kNsPerUs) == SliceStatus::kInProgress) {
+//     while (dec.step(tele::nowNs() + 500 * tele::kNsPerUs) ==
+//            tele::video::SliceStatus::kInProgress) {
 //       serviceHapticLoop();                      // between slices
 //     }
 //   }
