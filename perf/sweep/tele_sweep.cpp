@@ -186,10 +186,7 @@ int main(int argc, char** argv) {
   tele::addCommonOptions(app, args);
   // A sweep writes its own files under --out; one metrics file would mean nothing here.
   app.remove_option(app.get_option("--metrics-out"));
-  app.get_option("--duration")
-      ->description(
-          "Seconds per run (default: the profile's "
-          "sweep.duration_s)");
+  app.get_option("--duration")->description("Seconds per run (default: sweep.duration_s)");
   std::vector<std::string> grid;
   int repeats = 0;
   std::string out = "out/sweep";
@@ -200,7 +197,7 @@ int main(int argc, char** argv) {
                  "and video.height")
       ->take_all()
       ->allow_extra_args(false);
-  app.add_option("--repeats", repeats, "Sessions per point (default: the profile's sweep.repeats)");
+  app.add_option("--repeats", repeats, "Sessions per point (default: sweep.repeats)");
   app.add_option("--out", out, "Directory for sweep.csv, the figures, sweep.json and runs/")
       ->capture_default_str();
   app.add_flag("--dry-run", dry_run, "Print the points and the estimated time, run nothing");
@@ -226,10 +223,12 @@ int main(int argc, char** argv) {
         sw::mergeAxes(sw::parseAxes(base.sweep.grid, base.profile.source + " sweep.grid"),
                       sw::parseAxes(grid, "--grid"));
     const std::vector<sw::Point> points = sw::expandGrid(axes);
+    // --set and --threading for every run; each point's axes follow, so they win.
+    const std::vector<std::string> base_sets = args.overrides();
     std::vector<tele::Profile> profiles;
     for (const auto& pt : points) {
       try {
-        profiles.push_back(tele::loadProfile(args.profile, pt.overrides(args.sets)));
+        profiles.push_back(tele::loadProfile(args.profile, pt.overrides(base_sets)));
       } catch (const tele::ConfigError& e) {
         throw tele::ConfigError("grid point " + std::to_string(pt.index + 1) + "/" +
                                 std::to_string(points.size()) + " (" + pt.describe() +
@@ -264,7 +263,7 @@ int main(int argc, char** argv) {
     nlohmann::json meta = {{"tool", "tele-sweep"},
                            {"profile", args.profile},
                            {"profile_source", base.profile.source},
-                           {"sets", args.sets},
+                           {"sets", base_sets},
                            {"duration_s", duration_s},
                            {"repeats", repeats},
                            {"started", isoNow()},
@@ -315,7 +314,7 @@ int main(int argc, char** argv) {
         fs::remove_all(dir);
         fs::create_directories(dir);
         std::vector<std::string> cmd = {demo.string(), "--profile", args.profile};
-        for (const auto& s : pt.overrides(args.sets)) cmd.insert(cmd.end(), {"--set", s});
+        for (const auto& s : pt.overrides(base_sets)) cmd.insert(cmd.end(), {"--set", s});
         cmd.insert(cmd.end(),
                    {"--duration", std::to_string(duration_s), "--metrics-dir", dir.string()});
         const int64_t t_run = tele::nowNs();

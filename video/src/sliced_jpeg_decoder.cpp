@@ -21,8 +21,9 @@ namespace {
 
 // TJFLAG_LIMITSCANS's bound on a progressive JPEG's scans (a denial-of-service guard).
 constexpr int kMaxScans = 500;
-// Row pointers offered to each jpeg_read_scanlines call. libjpeg returns at most one row group
-// (max_v_samp_factor rows, 4 at most) per call, so more would go unused.
+// Row pointers offered to each jpeg_read_scanlines call. libjpeg returns at most two row groups
+// per call (2 x max_v_samp_factor <= 8 rows), so more would go unused; fewer would only split
+// its work across more calls.
 constexpr JDIMENSION kRowsPerRead = 16;
 // A 2-byte buffer for jpeg_mem_src in the constructor, so that libjpeg allocates its source
 // manager (once, in its permanent pool) at set-up rather than in the first begin().
@@ -204,7 +205,8 @@ SliceStatus SlicedJpegDecoder::step(int64_t deadline_ns) noexcept {
       cinfo.output_components != kRgbBytesPerPixel) {
     return fail(JpegStatus::kInvalidArgument, "frame resized during the decode");
   }
-  // One row group per call until the deadline, at least one; an untimed step reads no clock.
+  // jpeg_read_scanlines calls (1-4 rows each) until the deadline, at least one; an untimed step
+  // reads no clock.
   const bool timed = deadline_ns != INT64_MAX;
   const bool read = guarded(impl_->error, [&] {
     do {

@@ -18,10 +18,10 @@
 // the steps in between make no allocation, lock or I/O (test_video counts them). A step returns
 // within one jpeg_read_scanlines call of its deadline: most calls take 1-2 µs (upsampling and
 // colour conversion of 1-4 rows), but every 16 rows (8 for 4:4:4) one also decodes the next band,
-// about 30-165 µs from 720p q50 to 1080p q95 (p90-p99 on a 2 vCPU Zen 4 VM), so keep that margin
-// before the deadline that matters. The first step also runs jpeg_start_decompress (25-90 µs with
-// its first band), which for a progressive JPEG decodes every scan at once (the camera's encoder
-// never makes those).
+// up to about 50 µs at 720p q50 and 160 µs at 1080p q95 (p99, decode_bench on a 2 vCPU Zen 4 VM),
+// so keep that margin before the deadline that matters. The first step also runs
+// jpeg_start_decompress (20-70 µs with its first band), which for a progressive JPEG decodes
+// every scan at once (the camera's encoder never makes those).
 //
 //   tele::video::SlicedJpegDecoder dec;           // set-up: allocates libjpeg's state
 //   tele::video::RgbFrame frame(1920, 1080);
