@@ -424,8 +424,7 @@ TEST_CASE("sliced jpeg: hostile input is refused as JpegDecoder refuses it, with
         if (rng() % 4 == 0) bad.resize(rng() % bad.size() + 1);
       }
       CAPTURE(i);
-      // A fresh JpegDecoder each time: TurboJPEG 2.1's tjDecompressHeader3 leaves its handle
-      // mid-header after an error, which spoils that handle's later decodes (see the next test).
+      // A fresh JpegDecoder each time, the reference that no earlier input can have touched.
       JpegDecoder fresh;
       const JpegStatus expected = fresh.decode(bad, ref_out);
       // Sliced on odd rounds, whole on even ones.
@@ -483,6 +482,14 @@ TEST_CASE("sliced jpeg: a damaged header does not spoil the decodes after it") {
     CHECK(std::string(dec.lastError()) == "Bogus marker length");
     // libjpeg is back at its start state: the intact stream decodes as if nothing happened.
     CHECK(dec.decode(jpeg, out) == JpegStatus::kOk);
+    CHECK(sameImage(expected, out));
+  }
+  // The TurboJPEG decoder too (TurboJPEG 2.1 leaves its handle mid-header after this error;
+  // JpegDecoder replaces the handle).
+  for (int round = 0; round < 3; ++round) {
+    CHECK(ref.decode(bad, out) == JpegStatus::kCorrupt);
+    CHECK(std::string(ref.lastError()) == "Bogus marker length");
+    CHECK(ref.decode(jpeg, out) == JpegStatus::kOk);
     CHECK(sameImage(expected, out));
   }
 }

@@ -1,5 +1,7 @@
 #include "tele/video/jpeg.hpp"
 
+#include <cstdio>
+
 #include <turbojpeg.h>
 
 #include <string>
@@ -146,6 +148,7 @@ JpegStatus JpegDecoder::readHeader(std::span<const uint8_t> jpeg, JpegHeader& ou
   int width = 0, height = 0, subsamp = 0, colorspace = 0;
   if (tjDecompressHeader3(handle_, jpeg.data(), static_cast<unsigned long>(jpeg.size()), &width,
                           &height, &subsamp, &colorspace) != 0) {
+    resetAfterError();
     return JpegStatus::kCorrupt;
   }
   if (width <= 0 || height <= 0) return JpegStatus::kCorrupt;
@@ -165,13 +168,24 @@ JpegStatus JpegDecoder::decode(std::span<const uint8_t> jpeg, RgbFrame& frame) n
   if (!frame.setSize(h.width, h.height)) return JpegStatus::kTooLarge;
   if (tjDecompress2(handle_, jpeg.data(), static_cast<unsigned long>(jpeg.size()), frame.data(),
                     h.width, frame.stride(), h.height, TJPF_RGB, kDecodeFlags) != 0) {
+    resetAfterError();
     return JpegStatus::kCorrupt;
   }
   return JpegStatus::kOk;
 }
 
+// TurboJPEG 2.1 leaves its libjpeg state mid-image after some header errors (a bogus marker
+// length), and every later call on the handle fails: keep the message, start a fresh handle.
+void JpegDecoder::resetAfterError() noexcept {
+  std::snprintf(last_error_, sizeof(last_error_), "%s", tjGetErrorStr2(handle_));
+  tjhandle fresh = tjInitDecompress();
+  if (fresh == nullptr) return;  // keep the old one: better a failing decoder than none
+  tjDestroy(handle_);
+  handle_ = fresh;
+}
+
 const char* JpegDecoder::lastError() const noexcept {
-  return tjGetErrorStr2(handle_);
+  return last_error_;
 }
 
 }  // namespace tele::video

@@ -118,7 +118,11 @@ class JpegDecoder {
   [[nodiscard]] const char* lastError() const noexcept;
 
  private:
+  // After a failure: saves TurboJPEG's message and replaces the handle (see jpeg.cpp).
+  void resetAfterError() noexcept;
+
   void* handle_ = nullptr;  // tjhandle
+  char last_error_[200] = "";
 };
 
 }  // namespace tele::video
