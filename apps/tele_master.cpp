@@ -1,12 +1,42 @@
 // tele-master: the master side of a session: the operator's (simulated) haptic device, sending
 // commands to the slave and rendering its force-torque samples.
+#include <poll.h>
+#include <unistd.h>
+
+#include <atomic>
 #include <iostream>
+#include <thread>
 
 #include "app_support.hpp"
 #include "tele/config/cli.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/engine/camera_command.hpp"
 #include "tele/engine/master_engine.hpp"
 #include "tele/engine/sim_setup.hpp"
+
+namespace {
+
+// Reads camera commands (tele/engine/camera_command.hpp), one per line, from stdin until `stop`
+// or end of input, and sends each to the slave's camera.
+void readCameraCommands(tele::MasterEngine& engine, const std::atomic<bool>& stop) {
+  std::string line;
+  while (!stop.load()) {
+    pollfd fd{STDIN_FILENO, POLLIN, 0};
+    if (poll(&fd, 1, 200) <= 0) continue;
+    if (!std::getline(std::cin, line)) return;
+    if (line.empty()) continue;
+    tele::net::CameraControlMsg c;
+    if (const std::string err = tele::parseCameraCommand(line, c); !err.empty()) {
+      std::cerr << "camera: " << err << std::endl;
+    } else if (const uint32_t id = engine.sendCameraControl(c); id != 0) {
+      std::cout << "camera: sent #" << id << " (" << line << ")" << std::endl;
+    } else {
+      std::cerr << "camera: could not send '" << line << "'" << std::endl;
+    }
+  }
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   tele::StopSignals stop;
@@ -17,6 +47,10 @@ int main(int argc, char** argv) {
   double status_period_s = 0.0;
   app.add_option("--status", status_period_s, "Print a status line every S seconds (0: none)")
       ->check(CLI::Range(0.0, 3600.0));
+  bool camera_stdin = false;
+  app.add_flag("--camera-stdin", camera_stdin,
+               "Read camera commands from stdin, one per line: zoom N, fov DEG, pan N, tilt N, "
+               "look PAN TILT, home, follow on|off");
   return tele::runMain(argc, argv, app, [&] {
     const tele::Profile p = args.load();
     if (args.print_profile) {
@@ -28,6 +62,9 @@ int main(int argc, char** argv) {
     tele::MasterEngine engine(p, dev.op);
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
+    std::atomic<bool> stop_reading{false};
+    std::thread reader;
+    if (camera_stdin) reader = std::thread([&] { readCameraCommands(engine, stop_reading); });
     using tele::app::fixed;
     tele::app::runUntilStopped(
         stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0, [&](double t) {
@@ -48,6 +85,8 @@ int main(int argc, char** argv) {
                                        : std::string())
                     << std::endl;
         });
+    stop_reading.store(true);
+    if (reader.joinable()) reader.join();
     engine.stop();
     const auto m = engine.metrics();
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);

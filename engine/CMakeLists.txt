@@ -5,7 +5,8 @@ add_library(tele_engine STATIC
   src/sim_setup.cpp
   src/master_video.cpp
   src/slave_camera.cpp
-  src/compositor.cpp)
+  src/compositor.cpp
+  src/camera_command.cpp)
 add_library(tele::engine ALIAS tele_engine)
 target_include_directories(tele_engine PUBLIC include)
 target_link_libraries(tele_engine PUBLIC tele::config tele::drivers tele::video tele::net tele::threads tele::core

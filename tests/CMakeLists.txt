@@ -45,7 +45,7 @@ tele_add_test(test_config
   SOURCES config/test_profile.cpp
   LIBS tele::config)
 tele_add_test(test_engine
-  SOURCES engine/test_phase_aligner.cpp engine/test_engines.cpp
+  SOURCES engine/test_phase_aligner.cpp engine/test_engines.cpp engine/test_camera_command.cpp
   LIBS tele::engine tele_rt_guard LABELS threaded)
 tele_add_test(test_integration
   SOURCES integration/test_processes.cpp

@@ -420,9 +420,9 @@ void MasterEngine::start() {
   auto fail = [&m] {
     if (m.render) m.render->stop();
     if (m.video) m.video->stopDecodeLoop();
+    m.io.stop();
+    m.video_io.stop();
     for (std::thread* t : {&m.decode_thread, &m.video_thread, &m.net_thread}) {
-      m.io.stop();
-      m.video_io.stop();
       if (t->joinable()) t->join();
     }
     m.drain.stop();

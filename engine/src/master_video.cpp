@@ -1,6 +1,7 @@
 #include "master_video.hpp"
 
 #include <sched.h>
+#include <time.h>
 
 #include <algorithm>
 #include <cmath>
@@ -23,6 +24,12 @@ void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
 size_t maxJpegBytes(const Profile& p) {
   const size_t raw = static_cast<size_t>(p.video.width) * static_cast<size_t>(p.video.height) * 3;
   return std::min<size_t>(raw + 65536, net::kMaxFrameBytes);
+}
+
+int64_t threadCpuNs() noexcept {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
 }
 
 constexpr int kJpegSlots = 4;
@@ -151,6 +158,7 @@ bool MasterVideo::startNext() noexcept {
   }
   const JpegSlot& s = slots_[static_cast<size_t>(newest)];
   decode_start_ns_ = nowNs();
+  decode_cpu_ns_ = 0;
   if (decoder_.begin({s.bytes.data(), s.size}, pool_.frame(k)) != video::JpegStatus::kOk) {
     bump(decode_failed_);
     pool_.release(k);
@@ -166,7 +174,8 @@ void MasterVideo::finishDecode(bool ok) noexcept {
   const JpegSlot& s = slots_[static_cast<size_t>(decoding_slot_)];
   video::RgbFrame& frame = pool_.frame(decoding_frame_);
   if (ok) {
-    decode_ns_.record(nowNs() - decode_start_ns_);
+    decode_ns_.record(decode_cpu_ns_);
+    decode_wall_ns_.record(nowNs() - decode_start_ns_);
     frame.setCaptureNs(s.capture_ns);
     frame.setSequence(s.frame_id);
     bump(frames_decoded_);
@@ -181,8 +190,10 @@ void MasterVideo::finishDecode(bool ok) noexcept {
 }
 
 bool MasterVideo::decodeStep(int64_t deadline_ns) noexcept {
+  const int64_t cpu0 = threadCpuNs();
   if (decoding_slot_ < 0 && !startNext()) return false;
   const video::SliceStatus st = decoder_.step(deadline_ns);
+  decode_cpu_ns_ += threadCpuNs() - cpu0;
   if (st == video::SliceStatus::kInProgress) {
     bump(decode_slices_);
     return true;
@@ -192,7 +203,6 @@ bool MasterVideo::decodeStep(int64_t deadline_ns) noexcept {
 }
 
 void MasterVideo::decodeLoop(int time_slice_us) noexcept {
-  decode_running_.store(true);
   const int64_t slice_ns = time_slice_us > 0 ? int64_t{time_slice_us} * 1000 : 0;
   while (decode_running_.load(std::memory_order_relaxed)) {
     // Ticket first, so a frame queued between the look and the sleep wakes us.
@@ -287,6 +297,7 @@ nlohmann::json MasterVideo::metrics() const {
       {"jpeg_bytes_mean", mean},
       {"compression_rate", mean > 0 ? 1.0 - mean / raw : 0.0},
       {"decode_ms", histogramJson(decode_ns_.snapshot(), 1e6)},
+      {"decode_wall_ms", histogramJson(decode_wall_ns_.snapshot(), 1e6)},
       {"renders", renders_.load()},
       {"decode_slices", decode_slices_.load()},
       {"composed_unsynced", composed_unsynced_.load()},

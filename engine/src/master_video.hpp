@@ -55,8 +55,8 @@ class MasterVideo {
   // Decode stage, single mode: starts the next queued frame when idle and decodes until
   // deadline_ns (INT64_MAX: the whole frame). True while a frame is still being decoded.
   bool decodeStep(int64_t deadline_ns) noexcept;
-  // Decode stage, multi mode: loops until stop() sleeping on the doorbell when idle; with a
-  // time slice, yields the CPU after each slice.
+  // Decode stage, multi mode: loops until stopDecodeLoop() (returns at once if that came first),
+  // sleeping on the doorbell when idle; with a time slice, yields the CPU after each slice.
   void decodeLoop(int time_slice_us) noexcept;
   // Wakes and ends decodeLoop().
   void stopDecodeLoop() noexcept;
@@ -112,7 +112,7 @@ class MasterVideo {
   SpscRing<int> free_slots_;
   SpscRing<int> queued_slots_;
   Doorbell bell_;
-  std::atomic<bool> decode_running_{false};
+  std::atomic<bool> decode_running_{true};  // until stopDecodeLoop(), even before decodeLoop()
 
   // Decode stage.
   video::SlicedJpegDecoder decoder_;
@@ -120,7 +120,9 @@ class MasterVideo {
   int decoding_slot_ = -1;
   int decoding_frame_ = video::FramePool::kNoFrame;
   int64_t decode_start_ns_ = 0;
-  Histogram decode_ns_;
+  int64_t decode_cpu_ns_ = 0;  // this thread's CPU time on the frame so far
+  Histogram decode_ns_;        // CPU time per frame: the decoding work itself
+  Histogram decode_wall_ns_;   // first to last slice, preemptions and slices between included
   std::atomic<uint64_t> frames_decoded_{0};
   std::atomic<uint64_t> decode_failed_{0};
   std::atomic<uint64_t> superseded_queued_{0};

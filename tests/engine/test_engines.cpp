@@ -90,7 +90,8 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     CAPTURE(mode);
     test::rtGuardReset();
     Session s(directProfile({"log.level=off", std::string("threading.mode=") + mode,
-                             std::string("slave.threading.mode=") + mode, "video.fps=15"}));
+                             std::string("slave.threading.mode=") + mode, "video.fps=15",
+                             "video.width=640", "video.height=480"}));
     REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
     REQUIRE(waitFor([&] { return s.master->status().frames_decoded > 10; }, 20.0));
     const test::RtGuardCounts c = test::rtGuardCounts();
@@ -112,9 +113,10 @@ TEST_CASE("each threading mode delivers the force and the video") {
   for (const char* mode : {"single", "multi"}) {
     CAPTURE(mode);
     Session s(directProfile({std::string("threading.mode=") + mode,
-                             std::string("slave.threading.mode=") + mode, "video.width=640",
-                             "video.height=480", "video.fps=20", "video.quality=80"}));
-    REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 20; }, 20.0));
+                             std::string("slave.threading.mode=") + mode, "video.width=320",
+                             "video.height=240", "video.fps=10", "video.quality=80"}));
+    // Small frames: under TSan a single-mode slave renders them in its control tick.
+    REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 20; }, 30.0));
     REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, 20.0));
     s.stop();
     const auto m = s.master->metrics();
@@ -130,7 +132,7 @@ TEST_CASE("each threading mode delivers the force and the video") {
     CHECK(m["decode_ms"]["count"].get<uint64_t>() >= 20);
     // Loopback loses nothing: every frame sent is decoded, but the last in flight.
     CHECK(m["frames_decoded"].get<uint64_t>() + 3 >= sm["frames_sent"].get<uint64_t>());
-    CHECK(m["video"]["width"] == 640);
+    CHECK(m["video"]["width"] == 320);
     const double c = m["compression_rate"].get<double>();
     CHECK(c > 0.5);
     CHECK(c < 1.0);
