@@ -3,8 +3,9 @@
 #include <poll.h>
 #include <unistd.h>
 
-#include <atomic>
 #include <iostream>
+#include <stop_token>
+#include <string>
 #include <thread>
 
 #include "app_support.hpp"
@@ -17,22 +18,31 @@
 namespace {
 
 // Reads camera commands (tele/engine/camera_command.hpp), one per line, from stdin until `stop`
-// or end of input, and sends each to the slave's camera.
-void readCameraCommands(tele::MasterEngine& engine, const std::atomic<bool>& stop) {
-  std::string line;
-  while (!stop.load()) {
+// or end of input, and sends each to the slave's camera. read(2) after poll(2) never blocks, so
+// the loop sees a stop request within 200 ms whatever arrives.
+void readCameraCommands(tele::MasterEngine& engine, const std::stop_token& stop) {
+  std::string pending;
+  char buf[512];
+  while (!stop.stop_requested()) {
     pollfd fd{STDIN_FILENO, POLLIN, 0};
     if (poll(&fd, 1, 200) <= 0) continue;
-    if (!std::getline(std::cin, line)) return;
-    if (line.empty()) continue;
-    tele::net::CameraControlMsg c;
-    if (const std::string err = tele::parseCameraCommand(line, c); !err.empty()) {
-      std::cerr << "camera: " << err << std::endl;
-    } else if (const uint32_t id = engine.sendCameraControl(c); id != 0) {
-      std::cout << "camera: sent #" << id << " (" << line << ")" << std::endl;
-    } else {
-      std::cerr << "camera: could not send '" << line << "'" << std::endl;
+    const ssize_t n = read(STDIN_FILENO, buf, sizeof buf);
+    if (n <= 0) return;  // end of input or error
+    pending.append(buf, static_cast<size_t>(n));
+    for (size_t eol = pending.find('\n'); eol != std::string::npos; eol = pending.find('\n')) {
+      const std::string line = pending.substr(0, eol);
+      pending.erase(0, eol + 1);
+      if (line.empty()) continue;
+      tele::net::CameraControlMsg c;
+      if (const std::string err = tele::parseCameraCommand(line, c); !err.empty()) {
+        std::cerr << "camera: " << err << std::endl;
+      } else if (const uint32_t id = engine.sendCameraControl(c); id != 0) {
+        std::cout << "camera: sent #" << id << " (" << line << ")" << std::endl;
+      } else {
+        std::cerr << "camera: could not send '" << line << "'" << std::endl;
+      }
     }
+    if (pending.size() > 4096) pending.clear();  // no newline in sight: not a command
   }
 }
 
@@ -62,9 +72,11 @@ int main(int argc, char** argv) {
     tele::MasterEngine engine(p, dev.op);
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
-    std::atomic<bool> stop_reading{false};
-    std::thread reader;
-    if (camera_stdin) reader = std::thread([&] { readCameraCommands(engine, stop_reading); });
+    // Asked to stop and joined on every way out of this scope.
+    std::jthread reader;
+    if (camera_stdin) {
+      reader = std::jthread([&](std::stop_token st) { readCameraCommands(engine, st); });
+    }
     using tele::app::fixed;
     tele::app::runUntilStopped(
         stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0, [&](double t) {
@@ -85,7 +97,7 @@ int main(int argc, char** argv) {
                                        : std::string())
                     << std::endl;
         });
-    stop_reading.store(true);
+    reader.request_stop();
     if (reader.joinable()) reader.join();
     engine.stop();
     const auto m = engine.metrics();

@@ -307,8 +307,9 @@ struct MasterEngine::Impl {
   detail::ProcessCpu cpu;
 
   // Video path (video.enabled): in multi mode on its own receive, decode and render threads.
-  std::unique_ptr<detail::MasterVideo> video;
+  // video_io first: the video stage's socket and timer must go before their io_context.
   asio::io_context video_io;
+  std::unique_ptr<detail::MasterVideo> video;
   std::thread video_thread;
   std::thread decode_thread;
   std::unique_ptr<PeriodicThread> render;

@@ -71,6 +71,7 @@ void MasterVideo::open(asio::io_context& io, const net::PeerAddress& peer) {
 }
 
 void MasterVideo::close() {
+  if (hello_timer_) hello_timer_->cancel();
   if (channel_) channel_->close();
 }
 
@@ -204,9 +205,11 @@ bool MasterVideo::decodeStep(int64_t deadline_ns) noexcept {
 
 void MasterVideo::decodeLoop(int time_slice_us) noexcept {
   const int64_t slice_ns = time_slice_us > 0 ? int64_t{time_slice_us} * 1000 : 0;
-  while (decode_running_.load(std::memory_order_relaxed)) {
-    // Ticket first, so a frame queued between the look and the sleep wakes us.
+  for (;;) {
+    // Ticket first, then the stop flag and the queue: a stop or a frame that comes after the
+    // ticket was taken makes waitPast() return at once.
     const uint32_t ticket = bell_.ticket();
+    if (!decode_running_.load(std::memory_order_relaxed)) break;
     bool more = false;
     do {
       more = decodeStep(slice_ns > 0 ? nowNs() + slice_ns : INT64_MAX);
@@ -251,8 +254,14 @@ void MasterVideo::renderTick() noexcept {
   // Capture (slave clock) to composed (master clock).
   const int64_t composed = nowNs();
   net::ClockEstimate ce;
+  int64_t captured = 0;
+  int64_t latency = 0;
   if (clock_.read(ce) && ce.valid) {
-    latency_ns_.record(composed - (pool_.frame(newest).captureNs() - ce.offset_ns));
+    // The capture time comes off the wire: no overflow whatever its value.
+    if (!__builtin_sub_overflow(pool_.frame(newest).captureNs(), ce.offset_ns, &captured) &&
+        !__builtin_sub_overflow(composed, captured, &latency)) {
+      latency_ns_.record(latency);
+    }
   } else {
     bump(composed_unsynced_);
   }
@@ -270,8 +279,9 @@ double MasterVideo::jpegBytesMean() const noexcept {
 
 uint64_t MasterVideo::framesDropped() const {
   const net::ReassemblyCounters& c = reasm_.counters();
-  return c.frames_dropped + c.frames_too_large + no_slot_.load() + superseded_queued_.load() +
-         no_frame_.load() + decode_failed_.load() + superseded_decoded_.load();
+  return c.frames_dropped + c.frames_too_large + c.frames_stale + no_slot_.load() +
+         superseded_queued_.load() + no_frame_.load() + decode_failed_.load() +
+         superseded_decoded_.load();
 }
 
 nlohmann::json MasterVideo::metrics() const {
@@ -307,6 +317,7 @@ nlohmann::json MasterVideo::metrics() const {
         {"reassembly_expired", c.frames_expired},
         {"reassembly_superseded", c.frames_superseded},
         {"too_large", c.frames_too_large},
+        {"reassembly_stale", c.frames_stale},
         {"no_jpeg_slot", no_slot_.load()},
         {"superseded_before_decode", superseded_queued_.load()},
         {"no_decode_frame", no_frame_.load()},
@@ -316,8 +327,7 @@ nlohmann::json MasterVideo::metrics() const {
        {{"received", c.fragments_received},
         {"duplicate", c.fragments_duplicate},
         {"inconsistent", c.fragments_inconsistent},
-        {"late", c.fragments_late},
-        {"stale_frames", c.frames_stale}}},
+        {"late", c.fragments_late}}},
       {"rejected", rejected},
   };
 }

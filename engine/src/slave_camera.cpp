@@ -31,7 +31,8 @@ SlaveCamera::SlaveCamera(const Profile& p, Camera& camera, const SideClock& cloc
   }
 }
 
-void SlaveCamera::open(asio::io_context& io) {
+void SlaveCamera::open(asio::io_context& io, const net::PeerAddress& control_master) {
+  control_master_ = &control_master;
   channel_ = std::make_unique<net::UdpChannel>(io, p_.net.slave_host, p_.net.slave_video_port,
                                                "slave video");
   camera_.open();
@@ -50,8 +51,9 @@ uint16_t SlaveCamera::localPort() const {
   return channel_ ? channel_->localPort() : 0;
 }
 
-// Only the master's hellos arrive here; the first sender is pinned and another takes over only
-// after the link timeout of silence, as on the control channel.
+// Only the master's hellos arrive here, from the host of the control channel's master; the
+// first such sender is pinned and another takes over only after the link timeout of silence, as
+// on the control channel.
 void SlaveCamera::onDatagram(std::span<const uint8_t> d, const net::PeerAddress& from,
                              int64_t t_mono_ns) {
   net::Message m;
@@ -61,7 +63,7 @@ void SlaveCamera::onDatagram(std::span<const uint8_t> d, const net::PeerAddress&
     return;
   }
   const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
-  if (!hb || hb->role != net::Role::kMaster) {
+  if (!hb || hb->role != net::Role::kMaster || !from.sameHost(*control_master_)) {
     bump(unexpected_peer_);
     return;
   }
@@ -144,6 +146,10 @@ void SlaveCamera::captureTick() noexcept {
   const net::VideoFragmenter frag(
       enc.bytes, {++frame_id_, r.capture_ns, static_cast<uint16_t>(frame_.width()),
                   static_cast<uint16_t>(frame_.height()), static_cast<uint8_t>(p_.video.quality)});
+  if (!frag.valid()) {
+    bump(frames_too_large_);
+    return;
+  }
   std::array<uint8_t, net::kMaxDatagram> buf;
   uint64_t failed = 0;
   for (size_t i = 0; i < frag.fragmentCount(); ++i) {
@@ -153,8 +159,13 @@ void SlaveCamera::captureTick() noexcept {
   send_ns_.record(nowNs() - t2);
   bump(fragments_sent_, frag.fragmentCount() - failed);
   bump(fragments_failed_, failed);
-  bump(frames_sent_);
-  bump(jpeg_bytes_sum_, enc.bytes.size());
+  // A frame counts as sent when all of it left; a partly sent one is lost at the master.
+  if (failed == 0) {
+    bump(frames_sent_);
+    bump(jpeg_bytes_sum_, enc.bytes.size());
+  } else {
+    bump(frames_send_failed_);
+  }
 }
 
 nlohmann::json SlaveCamera::metrics() const {
@@ -173,6 +184,8 @@ nlohmann::json SlaveCamera::metrics() const {
       {"frames_sent", sent},
       {"frames_unsent_no_peer", frames_unsent_no_peer_.load()},
       {"encode_failed", encode_failed_.load()},
+      {"frames_too_large", frames_too_large_.load()},
+      {"frames_send_failed", frames_send_failed_.load()},
       {"fragments_sent", fragments_sent_.load()},
       {"fragments_failed", fragments_failed_.load()},
       {"jpeg_bytes_mean", mean},

@@ -36,8 +36,10 @@ class SlaveCamera {
   // from the profile's video keys.
   SlaveCamera(const Profile& p, Camera& camera, const SideClock& clock);
 
-  // Opens the camera and binds the video socket on `io` (the receive thread's). Throws.
-  void open(asio::io_context& io);
+  // Opens the camera and binds the video socket on `io` (the receive thread's). Video goes only
+  // to a sender on the host of `control_master`, the control channel's pinned master (read on
+  // the thread running `io`, which must be the one that writes it). Throws.
+  void open(asio::io_context& io, const net::PeerAddress& control_master);
   void close();
   [[nodiscard]] uint16_t localPort() const;
 
@@ -61,6 +63,7 @@ class SlaveCamera {
   std::unique_ptr<net::UdpChannel> channel_;
 
   // Receive side (receive thread).
+  const net::PeerAddress* control_master_ = nullptr;
   net::PeerAddress master_;
   int64_t master_heard_ns_ = 0;
   net::RejectCounters rejects_;
@@ -84,6 +87,8 @@ class SlaveCamera {
   std::atomic<uint64_t> frames_sent_{0};
   std::atomic<uint64_t> frames_unsent_no_peer_{0};
   std::atomic<uint64_t> encode_failed_{0};
+  std::atomic<uint64_t> frames_too_large_{0};    // beyond what the protocol can fragment
+  std::atomic<uint64_t> frames_send_failed_{0};  // some fragment refused by the kernel
   std::atomic<uint64_t> fragments_sent_{0};
   std::atomic<uint64_t> fragments_failed_{0};
   std::atomic<uint64_t> jpeg_bytes_sum_{0};

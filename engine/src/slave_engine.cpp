@@ -55,7 +55,9 @@ struct SlaveEngine::Impl {
     const int64_t shift = controlTick(t);
     setRealtimeSection(false);
     if (camera && t.wake_ns >= next_frame_ns) {
-      next_frame_ns = std::max(next_frame_ns + frame_period_ns, t.wake_ns);
+      // On schedule; after a stall, a period from now rather than a burst of catch-up frames.
+      next_frame_ns += frame_period_ns;
+      if (next_frame_ns <= t.wake_ns) next_frame_ns = t.wake_ns + frame_period_ns;
       camera->captureTick();
     }
     setRealtimeSection(true);
@@ -304,7 +306,7 @@ void SlaveEngine::start() {
     throw;
   }
   try {
-    if (s.camera) s.camera->open(s.io);
+    if (s.camera) s.camera->open(s.io, s.master);
   } catch (...) {
     s.fts.close();
     s.arm.close();

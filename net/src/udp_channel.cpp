@@ -12,6 +12,20 @@ bool PeerAddress::operator==(const PeerAddress& o) const noexcept {
   return len == o.len && std::memcmp(&addr, &o.addr, len) == 0;
 }
 
+bool PeerAddress::sameHost(const PeerAddress& o) const noexcept {
+  if (!valid() || !o.valid() || addr.ss_family != o.addr.ss_family) return false;
+  if (addr.ss_family == AF_INET) {
+    return reinterpret_cast<const sockaddr_in&>(addr).sin_addr.s_addr ==
+           reinterpret_cast<const sockaddr_in&>(o.addr).sin_addr.s_addr;
+  }
+  if (addr.ss_family == AF_INET6) {
+    return std::memcmp(&reinterpret_cast<const sockaddr_in6&>(addr).sin6_addr,
+                       &reinterpret_cast<const sockaddr_in6&>(o.addr).sin6_addr,
+                       sizeof(in6_addr)) == 0;
+  }
+  return false;
+}
+
 PeerAddress PeerAddress::fromEndpoint(const asio::ip::udp::endpoint& ep) noexcept {
   PeerAddress a;
   a.len = static_cast<socklen_t>(ep.size());

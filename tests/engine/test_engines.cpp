@@ -174,6 +174,31 @@ TEST_CASE("camera controls reach the slave's camera and come back as its state")
   CHECK(s.slave.metrics()["video"]["controls_applied"].get<uint64_t>() == 3);
 }
 
+TEST_CASE("video goes only to the control channel's master host") {
+  Session s(directProfile({"video.width=320", "video.height=240", "video.fps=10"}));
+  REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 3; }, 20.0));
+  // Another host (127.0.0.2, loopback too) asks for the stream with master hellos.
+  asio::io_context io;
+  net::UdpChannel thief(io, "127.0.0.2", 0, "thief");
+  const auto to = net::resolvePeer("127.0.0.1", s.slave.videoPort(), "slave video");
+  std::array<uint8_t, net::kMaxDatagram> buf{};
+  const net::HeartbeatMsg hello{net::Role::kMaster, 0, Pose{}};
+  int received = 0;
+  thief.startReceiving(
+      [&](std::span<const uint8_t>, const net::PeerAddress&, int64_t) { ++received; });
+  for (uint32_t i = 1; i <= 50; ++i) {
+    const size_t n = net::encode(net::Header{net::MsgType::kHeartbeat, i, nowNs()}, hello, buf);
+    REQUIRE(thief.sendTo({buf.data(), n}, to));
+  }
+  const uint64_t frames = s.master->status().frames_decoded;
+  REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= frames + 5; }, 20.0));
+  io.poll();
+  s.stop();
+  CHECK(received == 0);
+  CHECK(s.slave.metrics()["video"]["rejected_unexpected"].get<uint64_t>() >= 50);
+  CHECK(s.slave.metrics()["video"]["master_changes"] == 1);
+}
+
 TEST_CASE("hostile datagrams are counted and never move the arm") {
   Profile p = directProfile();
   SimSlaveDevices dev(p);

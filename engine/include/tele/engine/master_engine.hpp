@@ -82,7 +82,8 @@ class MasterEngine {
 
   // Sends a camera control (zoom, pan/tilt, follow-hand) to the slave's camera; returns its
   // control id (echoed in status().camera.last_control_id once applied), 0 when not running or
-  // not sent. Thread-safe; not for the haptic loop.
+  // not sent. Any thread (calls may overlap each other and status()), but not concurrently with
+  // start() or stop(); not for the haptic loop.
   uint32_t sendCameraControl(net::CameraControlMsg control);
 
  public:

@@ -32,6 +32,8 @@ struct PeerAddress {
 
   [[nodiscard]] bool valid() const noexcept { return len > 0; }
   [[nodiscard]] bool operator==(const PeerAddress& o) const noexcept;
+  // Same IP address (any port). Real-time safe.
+  [[nodiscard]] bool sameHost(const PeerAddress& o) const noexcept;
   [[nodiscard]] std::string toString() const;
   static PeerAddress fromEndpoint(const asio::ip::udp::endpoint& ep) noexcept;
   [[nodiscard]] asio::ip::udp::endpoint toEndpoint() const noexcept;
