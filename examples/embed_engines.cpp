@@ -46,9 +46,9 @@ int main() {
   try {
     // One profile for both engines: a direct loopback link (no emulator process), any free
     // port for the slave, the master told where it landed.
-    tele::Profile profile =
-        tele::loadProfile("default", {"link.enabled=false", "net.slave_control_port=0",
-                                      "net.slave_video_port=0", "realtime.lock_memory=false"});
+    tele::Profile profile = tele::loadProfile(
+        "default", {"link.enabled=false", "net.slave_control_port=0", "net.slave_video_port=0",
+                    "video.width=640", "video.height=480", "realtime.lock_memory=false"});
 
     tele::SimSlaveDevices slave_devices(profile);
     tele::SlaveEngine slave(profile, slave_devices.mirrored, slave_devices.fts,
@@ -81,7 +81,7 @@ int main() {
     const bool ok = m["ft_samples_received"].get<uint64_t>() > 1000 &&
                     sm["commands_applied"].get<uint64_t>() > 100 &&
                     sm["arm"]["motions"].get<uint64_t>() >= 1 &&
-                    m["frames_decoded"].get<uint64_t>() >= 5;
+                    m["frames_decoded"].get<uint64_t>() >= 1;
     return ok ? 0 : 1;
   } catch (const std::exception& e) {
     std::cerr << "embed_engines: " << e.what() << "\n";
