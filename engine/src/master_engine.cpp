@@ -212,7 +212,6 @@ struct MasterEngine::Impl {
       last_seq_from_slave = m.header.seq;
     } else if (const auto* cs = std::get_if<net::CameraStateMsg>(&m.payload)) {
       camera_state.write(*cs);
-      have_camera_state.store(true, std::memory_order_relaxed);
     } else {
       bump(wrong_direction);
     }
@@ -314,7 +313,6 @@ struct MasterEngine::Impl {
   std::thread decode_thread;
   std::unique_ptr<PeriodicThread> render;
   Mailbox<net::CameraStateMsg> camera_state;
-  std::atomic<bool> have_camera_state{false};
   std::atomic<uint32_t> camera_control_id{0};
   RtLog rtlog;
   RtLogDrain drain;
@@ -537,7 +535,7 @@ MasterStatus MasterEngine::status() {
     s.video_latency_ms_p50 = vs.since(m.status_video_snap).percentile(50) / 1e6;
     m.status_video_snap = vs;
   }
-  if (m.have_camera_state.load(std::memory_order_relaxed)) {
+  if (m.camera_state.version() != 0) {
     net::CameraStateMsg cs;
     if (m.camera_state.read(cs)) {
       s.camera_valid = true;
@@ -611,7 +609,7 @@ nlohmann::json MasterEngine::metrics() const {
     }
   }
   net::CameraStateMsg cs;
-  if (m.have_camera_state.load() && m.camera_state.read(cs)) {
+  if (m.camera_state.version() != 0 && m.camera_state.read(cs)) {
     j["camera"] = {{"pan_rad", cs.pan_rad},
                    {"tilt_rad", cs.tilt_rad},
                    {"hfov_rad", cs.hfov_rad},

@@ -11,6 +11,7 @@
 #include <string>
 #include <thread>
 
+#include "run_command.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/net/udp_channel.hpp"
@@ -21,30 +22,9 @@ namespace {
 
 const std::string kBin = TELE_APPS_DIR;
 
-struct RunResult {
-  int code = -1;
-  std::string output;  // stdout and stderr
-};
-
-RunResult run(const std::string& cmd) {
-  RunResult r;
-  FILE* p = popen((cmd + " 2>&1").c_str(), "r");
-  REQUIRE(p != nullptr);
-  std::array<char, 4096> buf{};
-  while (fgets(buf.data(), buf.size(), p)) r.output += buf.data();
-  const int status = pclose(p);
-  r.code = WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-  return r;
-}
-
-// A UDP port that was free a moment ago (bind to 0, read, close).
-uint16_t freePort() {
-  asio::io_context io;
-  tele::net::UdpChannel ch(io, "127.0.0.1", 0, "probe");
-  const uint16_t port = ch.localPort();
-  ch.close();
-  return port;
-}
+using tele::test::freePort;
+using tele::test::run;
+using tele::test::RunResult;
 
 std::string demoCommand(const std::string& dir, double delay_ms, uint16_t slave_port,
                         uint16_t link_port, double duration_s) {

@@ -2,7 +2,9 @@
 // subsampling, hostile input (corrupt, truncated, oversized) refused without crashing, and what
 // allocates per frame.
 #include <doctest/doctest.h>
+
 #include <turbojpeg.h>
+#include "camera_frames.hpp"
 
 #include <algorithm>
 #include <cstdint>
@@ -38,31 +40,8 @@ using tele::video::JpegHeader;
 using tele::video::JpegStatus;
 using tele::video::RgbFrame;
 
-// A frame of the simulated camera (arm at home, standard cell, sensor noise on).
-RgbFrame renderedFrame(int width, int height, uint64_t seed = 3) {
-  static const tele::SimArm arm{tele::SimArmParams{}};
-  static const tele::WorkCell cell = tele::WorkCell::standard();
-  tele::SimCameraParams p;
-  p.format.width = width;
-  p.format.height = height;
-  p.seed = seed;
-  tele::SimCamera cam(arm, cell, p);
-  RgbFrame f(width, height);
-  const tele::CaptureResult r =
-      cam.capture(1'000'000, {f.data(), f.width(), f.height(), f.stride()});
-  REQUIRE(r.ok);
-  f.setCaptureNs(r.capture_ns);
-  return f;
-}
-
-std::vector<uint8_t> encodeToVector(const RgbFrame& f, int quality,
-                                    ChromaSubsampling s = ChromaSubsampling::k420) {
-  JpegEncoder enc(
-      {.max_width = f.width(), .max_height = f.height(), .quality = quality, .subsampling = s});
-  const tele::video::JpegEncodeResult r = enc.encode(f);
-  REQUIRE(r.status == JpegStatus::kOk);
-  return {r.bytes.begin(), r.bytes.end()};
-}
+using tele::test::encodeToVector;
+using tele::test::renderedFrame;
 
 // Offset of the first SOF0/SOF2 marker's height field, or 0.
 size_t sofDimensionsOffset(const std::vector<uint8_t>& jpeg) {

@@ -3,9 +3,11 @@
 // passed deadline still progresses, begin() while busy aborts, one decoder serves every size,
 // hostile input is refused with JpegDecoder's statuses, and what libjpeg allocates per step.
 #include <doctest/doctest.h>
+
 #include <sys/mman.h>
 #include <turbojpeg.h>
 #include <unistd.h>
+#include "camera_frames.hpp"
 
 #include <algorithm>
 #include <cstdint>
@@ -46,30 +48,8 @@ using tele::video::SliceStatus;
 
 constexpr int64_t kNever = std::numeric_limits<int64_t>::max();
 
-// A frame of the simulated camera (arm at home, standard cell, sensor noise on).
-RgbFrame renderedFrame(int width, int height, uint64_t seed = 3) {
-  static const tele::SimArm arm{tele::SimArmParams{}};
-  static const tele::WorkCell cell = tele::WorkCell::standard();
-  tele::SimCameraParams p;
-  p.format.width = width;
-  p.format.height = height;
-  p.seed = seed;
-  tele::SimCamera cam(arm, cell, p);
-  RgbFrame f(width, height);
-  const tele::CaptureResult r =
-      cam.capture(1'000'000, {f.data(), f.width(), f.height(), f.stride()});
-  REQUIRE(r.ok);
-  return f;
-}
-
-std::vector<uint8_t> encodeToVector(const RgbFrame& f, int quality,
-                                    ChromaSubsampling s = ChromaSubsampling::k420) {
-  JpegEncoder enc(
-      {.max_width = f.width(), .max_height = f.height(), .quality = quality, .subsampling = s});
-  const tele::video::JpegEncodeResult r = enc.encode(f);
-  REQUIRE(r.status == JpegStatus::kOk);
-  return {r.bytes.begin(), r.bytes.end()};
-}
+using tele::test::encodeToVector;
+using tele::test::renderedFrame;
 
 // A progressive JPEG (JpegEncoder makes baseline only), straight from TurboJPEG.
 std::vector<uint8_t> encodeProgressive(const RgbFrame& f, int quality) {
