@@ -198,6 +198,16 @@ int main(int argc, char** argv) {
                 << " ms, p99 " << fixed(m["video_latency_ms"]["p99"], 2) << "; decode mean "
                 << fixed(m["decode_ms"]["mean"], 2) << " ms\n";
     }
+    const auto& sy = m["sync"];
+    std::cout << "VR sync " << sy["mode"].get<std::string>() << ": " << sy["motions_completed"]
+              << " motions completed; VR vs real hand discrepancy p95 "
+              << fixed(sy["discrepancy_mm_p95"], 2) << " mm (max "
+              << fixed(sy["discrepancy_mm"]["max"], 1) << "); arrival error p95 "
+              << fixed(sy["arrival_error_ms_p95"], 1) << " ms; refused " << sy["commands_refused"]
+              << "; mis-operations " << sy["mis_operations"] << "; task time "
+              << fixed(sy["task_time_s"], 2)
+              << " s; Fro(L) = " << fixed(sy["model"]["a_s_per_mm"], 6) << " L + "
+              << fixed(sy["model"]["b_s"], 4) << " s\n";
     std::cout << "Threading " << m["threading"]["mode"].get<std::string>() << " (time slice "
               << m["threading"]["time_slice_us"] << " us, CPUs \""
               << m["threading"]["cpus"].get<std::string>() << "\"); master CPU "

@@ -10,6 +10,7 @@
 
 #include "app_support.hpp"
 #include "tele/config/cli.hpp"
+#include "tele/core/clock.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/engine/camera_command.hpp"
 #include "tele/engine/master_engine.hpp"
@@ -70,6 +71,8 @@ int main(int argc, char** argv) {
     tele::configureLogging(p, "master");
     tele::SimMasterDevices dev(p);
     tele::MasterEngine engine(p, dev.op);
+    // The simulated operator watches the display, as a person would (operator.wait_for_arm).
+    dev.op.watch(&engine.operatorView());
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
     // Asked to stop and joined on every way out of this scope.
@@ -95,12 +98,20 @@ int main(int argc, char** argv) {
                                              " fov " + fixed(s.camera.hfov_rad * 57.29578, 1) +
                                              (s.camera.follow_hand ? " follow" : "")
                                        : std::string())
-                    << std::endl;
+                    << " | sync " << s.sync.mode << (s.sync.busy ? " BUSY" : "") << ", "
+                    << s.sync.motions_completed << " motions, discrepancy p95 "
+                    << fixed(s.sync.discrepancy_mm_p95, 1) << " mm, refused " << s.commands_refused
+                    << ", Fro(L) = " << fixed(s.sync.model.a_s_per_mm, 6) << " L + "
+                    << fixed(s.sync.model.b_s, 4) << std::endl;
         });
     reader.request_stop();
     if (reader.joinable()) reader.join();
     engine.stop();
-    const auto m = engine.metrics();
+    auto m = engine.metrics();
+    // The simulated operator's side of the task: how long it waited for the displayed arm.
+    m["operator"] = {{"waited_s", dev.op.waitedS()},
+                     {"wait_for_arm", p.op.wait_for_arm},
+                     {"done", dev.op.done(tele::nowNs())}};
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);
     const auto& d = m["ft_delay_ms"];
     std::cout << "summary: FT delay p50 " << fixed(d["p50"].get<double>(), 3) << " ms p99 "
@@ -108,6 +119,13 @@ int main(int argc, char** argv) {
               << " ms over " << d["count"] << " samples, lost " << m["ft_samples_lost"]
               << ", haptic wake p99 " << fixed(m["haptic_wake_latency_us"]["p99"].get<double>(), 1)
               << " us" << std::endl;
+    const auto& sy = m["sync"];
+    std::cout << "summary: sync " << sy["mode"].get<std::string>() << ", "
+              << sy["motions_completed"] << " motions, discrepancy p95 "
+              << fixed(sy["discrepancy_mm_p95"].get<double>(), 2) << " mm, arrival error p95 "
+              << fixed(sy["arrival_error_ms_p95"].get<double>(), 1) << " ms, refused "
+              << sy["commands_refused"] << ", mis-operations " << sy["mis_operations"]
+              << ", task time " << fixed(sy["task_time_s"].get<double>(), 2) << " s" << std::endl;
     return 0;
   });
 }

@@ -10,7 +10,8 @@ foreach(f IN LISTS TELE_PROFILE_FILES)
 endforeach()
 configure_file(src/embedded_profiles.cpp.in ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cpp @ONLY)
 
-add_library(tele_config STATIC src/profile.cpp src/cli.cpp ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cpp)
+add_library(tele_config STATIC src/profile.cpp src/cli.cpp src/motion_model_file.cpp
+                               ${CMAKE_CURRENT_BINARY_DIR}/embedded_profiles.cpp)
 add_library(tele::config ALIAS tele_config)
 target_include_directories(tele_config PUBLIC include PRIVATE ${TOMLPP_INCLUDE_DIR})
 target_link_libraries(tele_config PUBLIC tele::core tele::net tele::threads CLI11::CLI11 PRIVATE tele_options)

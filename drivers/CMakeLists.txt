@@ -1,6 +1,7 @@
 add_library(tele_drivers STATIC
   src/kinematics.cpp
   src/work_cell.cpp
+  src/motion_planner.cpp
   src/sim_arm.cpp
   src/sim_fts.cpp
   src/scripted_operator.cpp

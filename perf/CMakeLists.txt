@@ -29,15 +29,28 @@ target_link_libraries(camera_bench PRIVATE tele::drivers tele::video benchmark::
 
 # Latency sweep (the paper's Figures 8 and 9): tele-demo sessions over a grid of profile
 # settings, sweep.csv and two SVG figures. The grid, table and plot code is a library so that
-# tests/perf can test it.
+# tests/perf can test it; so is the tele-demo session runner, shared with tele-sync-experiment.
 add_library(tele_sweep STATIC sweep/sweep_grid.cpp sweep/sweep_table.cpp sweep/svg_plot.cpp
-                              sweep/sweep_figures.cpp)
+                              sweep/sweep_figures.cpp sweep/demo_runner.cpp)
 target_include_directories(tele_sweep PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/sweep)
 target_link_libraries(tele_sweep PUBLIC tele::config nlohmann_json::nlohmann_json
                                  PRIVATE tele_options)
 add_executable(tele-sweep sweep/tele_sweep.cpp)
 target_link_libraries(tele-sweep PRIVATE tele_sweep tele_options)
 add_dependencies(tele-sweep tele-demo tele-master tele-slave tele-link)
+
+# Motion-time calibration (the paper's section 3.4 and Figure 7): drives the profile's arm through
+# motions of varied distance, fits Fro(L) = a*L + b and writes the samples, the model and the plot.
+add_executable(tele-calibrate calibrate/tele_calibrate.cpp)
+target_link_libraries(tele-calibrate PRIVATE tele::engine tele_sweep CLI11::CLI11 tele_options)
+
+# Synchronisation experiment (the paper's sections 4.2/4.3, issue 4): tele-demo sessions per
+# sync.mode and one with the motion model started wrong; sync_modes.csv, sync_motions.csv,
+# summary.md and three SVG figures. The report code (sync/sync_report.cpp) is tested by test_perf.
+add_executable(tele-sync-experiment sync/tele_sync_experiment.cpp sync/sync_report.cpp)
+target_include_directories(tele-sync-experiment PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/sync)
+target_link_libraries(tele-sync-experiment PRIVATE tele_sweep tele_options)
+add_dependencies(tele-sync-experiment tele-demo tele-master tele-slave tele-link)
 
 # Master-side JPEG decode per frame: bare tjDecompress2 against JpegDecoder and SlicedJpegDecoder
 # (whole frame, and step() slices of 500 and 100 us), with the ratios to the bare call.

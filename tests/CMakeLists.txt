@@ -18,6 +18,7 @@ endfunction()
 
 tele_add_test(test_core
   SOURCES core/test_histogram.cpp core/test_teleop_mapping.cpp core/test_force_mapping.cpp
+          core/test_motion_model.cpp
   LIBS tele::core)
 # Real-time guard (support/rt_guard.hpp): malloc/lock/wait/write interposers that count calls
 # made inside tele real-time sections. Link it into a test executable, never into a library.
@@ -30,8 +31,8 @@ tele_add_test(test_threads
           threads/test_rt_log.cpp threads/test_rt_guard.cpp
   LIBS tele::threads tele_rt_guard LABELS threaded)
 tele_add_test(test_drivers
-  SOURCES drivers/test_kinematics.cpp drivers/test_sim_arm.cpp drivers/test_sim_fts.cpp
-          drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
+  SOURCES drivers/test_kinematics.cpp drivers/test_motion_planner.cpp drivers/test_sim_arm.cpp
+          drivers/test_sim_fts.cpp drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
           drivers/test_arm_mirror.cpp
   LIBS tele::drivers tele_rt_guard)
 tele_add_test(test_video
@@ -42,10 +43,11 @@ tele_add_test(test_net
           net/test_video_fragments.cpp
   LIBS tele::net tele_rt_guard LABELS threaded)
 tele_add_test(test_config
-  SOURCES config/test_profile.cpp
+  SOURCES config/test_profile.cpp config/test_motion_model_file.cpp
   LIBS tele::config)
 tele_add_test(test_engine
   SOURCES engine/test_phase_aligner.cpp engine/test_engines.cpp engine/test_camera_command.cpp
+          engine/test_command_gate.cpp engine/test_vr_sync.cpp
   LIBS tele::engine tele_rt_guard LABELS threaded)
 tele_add_test(test_integration
   SOURCES integration/test_processes.cpp
@@ -54,15 +56,19 @@ target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE
 add_dependencies(test_integration tele-demo tele-master tele-slave tele-link)
 set_tests_properties(test_integration PROPERTIES TIMEOUT 300)
 
-# tele-sweep (perf/sweep): grid expansion, table and CSV, SVG figures. Built from the sources
-# rather than the perf library, so that the sanitizer builds (TELE_BUILD_PERF=OFF) test them too.
+# tele-sweep (perf/sweep): grid expansion, table and CSV, SVG figures; tele-sync-experiment's
+# report (perf/sync): session plan, CSVs, summary, figures. Built from the sources rather than the
+# perf library, so that the sanitizer builds (TELE_BUILD_PERF=OFF) test them too.
 set(TELE_SWEEP_SRC ${PROJECT_SOURCE_DIR}/perf/sweep)
+set(TELE_SYNC_SRC ${PROJECT_SOURCE_DIR}/perf/sync)
 tele_add_test(test_perf
   SOURCES perf/test_sweep_grid.cpp perf/test_sweep_table.cpp perf/test_svg_plot.cpp
+          perf/test_sync_report.cpp
           ${TELE_SWEEP_SRC}/sweep_grid.cpp ${TELE_SWEEP_SRC}/sweep_table.cpp
           ${TELE_SWEEP_SRC}/svg_plot.cpp ${TELE_SWEEP_SRC}/sweep_figures.cpp
+          ${TELE_SYNC_SRC}/sync_report.cpp
   LIBS tele::config nlohmann_json::nlohmann_json)
-target_include_directories(test_perf PRIVATE ${TELE_SWEEP_SRC})
+target_include_directories(test_perf PRIVATE ${TELE_SWEEP_SRC} ${TELE_SYNC_SRC})
 # The real tele-sweep on a tiny grid (about 10 s), when the perf tools are built.
 if(TELE_BUILD_PERF)
   tele_add_test(test_sweep_integration
@@ -72,4 +78,11 @@ if(TELE_BUILD_PERF)
                              TELE_SWEEP_DIR="$<TARGET_FILE_DIR:tele-sweep>")
   add_dependencies(test_sweep_integration tele-sweep tele-demo tele-master tele-slave tele-link)
   set_tests_properties(test_sweep_integration PROPERTIES TIMEOUT 300)
+  # The real tele-calibrate in virtual time on the simulated arm (about a second).
+  tele_add_test(test_calibrate_integration
+    SOURCES perf/test_tele_calibrate.cpp
+    LIBS tele::config tele::net LABELS integration)
+  target_compile_definitions(test_calibrate_integration PRIVATE
+                             TELE_CALIBRATE_DIR="$<TARGET_FILE_DIR:tele-calibrate>")
+  add_dependencies(test_calibrate_integration tele-calibrate)
 endif()

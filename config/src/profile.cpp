@@ -11,6 +11,7 @@
 #define TOML_EXCEPTIONS 1
 #include <toml++/toml.h>
 
+#include "tele/config/motion_model_file.hpp"
 #include "tele/core/error.hpp"
 #include "tele/threads/realtime.hpp"
 
@@ -412,6 +413,38 @@ const std::vector<KeyDef>& schema() {
         "operator.tremor_m", 0, 0.01, [](Profile & p) -> auto& { return p.op.tremor_m; }));
     k.push_back(boolean(
         "operator.repeat", [](Profile & p) -> auto& { return p.op.repeat; }));
+    k.push_back(boolean(
+        "operator.wait_for_arm", [](Profile & p) -> auto& { return p.op.wait_for_arm; }));
+    k.push_back(num(
+        "operator.arrive_tolerance_mm", 0.1, 100,
+        [](Profile & p) -> auto& { return p.op.arrive_tolerance_mm; }));
+
+    k.push_back(text(
+        "sync.mode", {"off", "blocking", "predictive"},
+        [](Profile & p) -> auto& { return p.sync.mode; }));
+    k.push_back(num(
+        "sync.model_a_s_per_mm", 1e-6, 1,
+        [](Profile & p) -> auto& { return p.sync.model_a_s_per_mm; }));
+    k.push_back(num(
+        "sync.model_b_s", 0, 10, [](Profile & p) -> auto& { return p.sync.model_b_s; }));
+    k.push_back(text(
+        "sync.model_file", {}, [](Profile & p) -> auto& { return p.sync.model_file; }));
+    k.push_back(boolean(
+        "sync.online", [](Profile & p) -> auto& { return p.sync.online; }));
+    k.push_back(num(
+        "sync.forgetting", 0.8, 1, [](Profile & p) -> auto& { return p.sync.forgetting; }));
+    k.push_back(num(
+        "sync.deadband_mm", 0, 50, [](Profile & p) -> auto& { return p.sync.deadband_mm; }));
+    k.push_back(integer(
+        "sync.vr_motion_frames", 1, 10000,
+        [](Profile & p) -> auto& { return p.sync.vr_motion_frames; }));
+    k.push_back(num(
+        "sync.arm_state_hz", 1, 1000, [](Profile & p) -> auto& { return p.sync.arm_state_hz; }));
+    k.push_back(num(
+        "sync.blocking_timeout_ms", 10, 600000,
+        [](Profile & p) -> auto& { return p.sync.blocking_timeout_ms; }));
+    k.push_back(num(
+        "sync.misop_mm", 0.1, 1000, [](Profile & p) -> auto& { return p.sync.misop_mm; }));
 
     k.push_back(text(
         "log.level", {"trace", "debug", "info", "warn", "error", "off"},
@@ -553,6 +586,11 @@ void validate(const Profile& p, const std::string& where) {
        p.link.master_port == p.net.slave_video_port)) {
     throw ConfigError(where + ": the link's master-side ports collide with the slave's ports");
   }
+  if (p.sync.arm_state_hz > p.slave.control_rate_hz) {
+    throw ConfigError(
+        where + ": key 'sync.arm_state_hz' = " + showDouble(p.sync.arm_state_hz) +
+        " must not exceed slave.control_rate_hz = " + showDouble(p.slave.control_rate_hz));
+  }
   if (p.video.width % 2 != 0 || p.video.height % 2 != 0) {
     throw ConfigError(where + ": keys 'video.width' and 'video.height' must be even (" +
                       std::to_string(p.video.width) + "x" + std::to_string(p.video.height) + ")");
@@ -627,6 +665,12 @@ Profile parseProfile(const std::string& toml_text, const std::string& source,
       t = toml::table{{"v", value}};
     }
     def->set(p, convert(*def, *t.get("v"), where + " (over " + source + ")"));
+  }
+  // A calibrated motion model (tele-calibrate's motion_model.toml) replaces the model keys.
+  if (!p.sync.model_file.empty()) {
+    const MotionModelFile f = readMotionModelFile(p.sync.model_file);
+    p.sync.model_a_s_per_mm = f.fit.model.a_s_per_mm;
+    p.sync.model_b_s = f.fit.model.b_s;
   }
   validate(p, source);
   p.profile.source = source;

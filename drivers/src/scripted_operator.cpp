@@ -73,23 +73,26 @@ ScriptedOperator::ScriptedOperator(const ScriptedOperatorParams& params, const W
   const Vec3 home = params_.X_base_hand_home.p;
   const auto at = [](const Vec3& xy, double z) { return Vec3(xy.x(), xy.y(), z); };
 
-  // The task: position, nominal segment duration to reach it, dwell there, phase.
+  // The task: position, nominal segment duration to reach it, dwell there, phase, and whether the
+  // work needs the arm at it (start, touch, press, place, back home) or it is a via point on the
+  // way, which a watching operator passes without waiting for the arm.
   struct Step {
     Vec3 p;
     double move_s, dwell_s;
     Phase phase;
+    bool work;
   };
   const std::array<Step, kWaypoints> steps = {{
-      {home, 0.0, 0.5, Phase::kApproach},
-      {at(pick, hover_pick_z), 4.5, 1.0, Phase::kApproach},
-      {at(pick, touch_z + kNearSurface_m), 1.5, 0.3, Phase::kTouch},
-      {at(pick, touch_z), 2.0, 0.8, Phase::kTouch},
-      {at(pick, touch_z - params_.press_depth_m), 1.5, 1.5, Phase::kPress},
-      {at(pick, hover_pick_z), 1.5, 0.5, Phase::kLift},
-      {at(place, hover_place_z), 3.5, 0.8, Phase::kCarry},
-      {at(place, box_top.z() + kTipRadius_m - kPlacePress_m), 2.0, 1.5, Phase::kPlace},
-      {at(place, hover_place_z), 1.5, 0.2, Phase::kRetreat},
-      {home, 4.0, 0.7, Phase::kRetreat},
+      {home, 0.0, 0.5, Phase::kApproach, true},
+      {at(pick, hover_pick_z), 4.5, 1.0, Phase::kApproach, false},
+      {at(pick, touch_z + kNearSurface_m), 1.5, 0.3, Phase::kTouch, false},
+      {at(pick, touch_z), 2.0, 0.8, Phase::kTouch, true},
+      {at(pick, touch_z - params_.press_depth_m), 1.5, 1.5, Phase::kPress, true},
+      {at(pick, hover_pick_z), 1.5, 0.5, Phase::kLift, false},
+      {at(place, hover_place_z), 3.5, 0.8, Phase::kCarry, false},
+      {at(place, box_top.z() + kTipRadius_m - kPlacePress_m), 2.0, 1.5, Phase::kPlace, true},
+      {at(place, hover_place_z), 1.5, 0.2, Phase::kRetreat, false},
+      {home, 4.0, 0.7, Phase::kRetreat, true},
   }};
 
   // Arrival and departure times with seeded ±10 % durations, scaled by time_scale.
@@ -103,6 +106,7 @@ ScriptedOperator::ScriptedOperator(const ScriptedOperatorParams& params, const W
     t += st.dwell_s * (1.0 + jitter(kDurationJitter)) * params_.time_scale;
     w.t_leave_s = t;
     w.phase = st.phase;
+    w.work = st.work;
   }
   for (double& ph : tremor_phase_) ph = kTwoPi * 0.5 * (1.0 + unit());
 }
@@ -143,9 +147,14 @@ ScriptedOperator::Phase ScriptedOperator::phaseAt(double t_s) const noexcept {
 
 // Real-time safe.
 Pose ScriptedOperator::scriptedHandPose(double t_s) const noexcept {
+  return handPose(t_s, t_s);
+}
+
+// Real-time safe.
+Pose ScriptedOperator::handPose(double t_script_s, double t_real_s) const noexcept {
   Pose X;
   X.q = params_.X_base_hand_home.q;
-  const double t = cycleTime(t_s);
+  const double t = cycleTime(t_script_s);
   // Done: back at home, hand at rest (no tremor).
   if (t < 0.0) {
     X.p = params_.X_base_hand_home.p;
@@ -167,20 +176,106 @@ Pose ScriptedOperator::scriptedHandPose(double t_s) const noexcept {
     }
   }
   // The operator's tremor, through the same scale as the teleop mapping.
-  X.p += params_.position_scale * tremor(t_s);
+  X.p += params_.position_scale * tremor(t_real_s);
   return X;
 }
 
 // Real-time safe.
+double ScriptedOperator::departureS(int64_t n) const noexcept {
+  const double cycles = static_cast<double>(n / kWaypoints);
+  return cycles * cycleDurationS() + waypoints_[static_cast<size_t>(n % kWaypoints)].t_leave_s;
+}
+
+// Real-time safe.
+bool ScriptedOperator::arrivedAt(int64_t n) const noexcept {
+  Vec3 p_hand_base;
+  bool busy = true;
+  if (!view_->look(p_hand_base, busy)) return false;
+  const Waypoint& w = waypoints_[static_cast<size_t>(n % kWaypoints)];
+  if (busy) return false;
+  return !w.work || (p_hand_base - w.p_base).norm() <= params_.arrive_tolerance_m;
+}
+
+// Real-time safe.
 HapticSample ScriptedOperator::read(int64_t now_ns) noexcept {
-  if (t_start_ns_ < 0) t_start_ns_ = now_ns;
-  const Pose X = scriptedHandPose(nsToS(now_ns - t_start_ns_));
+  int64_t t_start_ns = t_start_ns_.load(std::memory_order_relaxed);
+  if (t_start_ns < 0) {
+    t_start_ns = now_ns;
+    t_start_ns_.store(now_ns, std::memory_order_relaxed);
+  }
+  const int64_t real_ns = now_ns - t_start_ns;
+  const double real_s = nsToS(real_ns);
+  int64_t waited_ns = waited_ns_.load(std::memory_order_relaxed);
+  int64_t hold_ns = hold_script_ns_.load(std::memory_order_relaxed);
+  int64_t passed = departures_passed_.load(std::memory_order_relaxed);
+  int64_t script_ns = real_ns - waited_ns;
+  const bool waits_for_arm = waits();
+
+  // Holding: the script clock stands still, the real time since counts as waited, until the
+  // display shows the arm at the waypoint (or the operator no longer watches).
+  if (hold_ns >= 0) {
+    waited_ns = real_ns - hold_ns;
+    script_ns = hold_ns;
+    if (!waits_for_arm || arrivedAt(passed)) {
+      hold_ns = -1;
+      ++passed;
+    }
+  }
+  // Running: at each departure reached, look at the display; move on if the arm is there,
+  // otherwise hold at the departure (the wait starts there, so this read already counts). The
+  // hold sits 1 ns before the departure, so the held script time is still in the dwell.
+  while (waits_for_arm && hold_ns < 0 && (params_.repeat || passed < kWaypoints)) {
+    const double t_leave_s = departureS(passed);
+    if (nsToS(script_ns) < t_leave_s) break;
+    if (arrivedAt(passed)) {
+      ++passed;
+      continue;
+    }
+    hold_ns = std::min(sToNs(t_leave_s) - 1, script_ns);
+    waited_ns = real_ns - hold_ns;
+    script_ns = hold_ns;
+  }
+  waited_ns_.store(waited_ns, std::memory_order_relaxed);
+  hold_script_ns_.store(hold_ns, std::memory_order_relaxed);
+  departures_passed_.store(passed, std::memory_order_relaxed);
+
+  // The hand target: at the held waypoint, or where the script is; the tremor on real time.
+  Pose X;
+  if (hold_ns >= 0) {
+    X.p = waypoints_[static_cast<size_t>(passed % kWaypoints)].p_base +
+          params_.position_scale * tremor(real_s);
+  } else {
+    X = handPose(nsToS(script_ns), real_s);
+  }
   // Inverse of the teleop mapping anchored at home: p_base = home + scale * p_stylus.
   HapticSample out;
   out.X_device_stylus.p = (X.p - params_.X_base_hand_home.p) / params_.position_scale;
   out.X_device_stylus.q = Quat::Identity();
   out.buttons = 0;
   return out;
+}
+
+// Real-time safe.
+double ScriptedOperator::scriptTimeS(int64_t now_ns) const noexcept {
+  const int64_t t_start_ns = t_start_ns_.load(std::memory_order_relaxed);
+  if (t_start_ns < 0) return 0.0;
+  const int64_t hold_ns = hold_script_ns_.load(std::memory_order_relaxed);
+  if (hold_ns >= 0) return nsToS(hold_ns);
+  return nsToS(now_ns - t_start_ns - waited_ns_.load(std::memory_order_relaxed));
+}
+
+// Real-time safe.
+double ScriptedOperator::waitedS() const noexcept {
+  return nsToS(waited_ns_.load(std::memory_order_relaxed));
+}
+
+// Real-time safe.
+bool ScriptedOperator::done(int64_t now_ns) const noexcept {
+  if (params_.repeat || t_start_ns_.load(std::memory_order_relaxed) < 0) return false;
+  // A waiting operator is done only once it has left the last waypoint.
+  if (hold_script_ns_.load(std::memory_order_relaxed) >= 0) return false;
+  if (waits() && departures_passed_.load(std::memory_order_relaxed) < kWaypoints) return false;
+  return scriptTimeS(now_ns) >= cycleDurationS();
 }
 
 // Real-time safe: lock-free atomics only.

@@ -12,7 +12,9 @@
 #include "tele/core/histogram.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/core/teleop_mapping.hpp"
+#include "tele/engine/command_gate.hpp"
 #include "tele/engine/phase_aligner.hpp"
+#include "tele/engine/vr_sync.hpp"
 #include "tele/net/clock_sync.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/threads/mailbox.hpp"
@@ -60,12 +62,14 @@ struct MasterEngine::Impl {
         render_every(std::max<uint64_t>(
             1, static_cast<uint64_t>(
                    std::llround(profile.master.haptic_rate_hz / profile.video.render_hz)))),
+        gate(parseSyncMode(profile.sync.mode), profile.sync.deadband_mm * 1e-3),
+        vr(profile, clock),
         mapping(teleopParams(profile), Pose{}),
         fmap(forceParams(profile, device.maxForceN())),
         aligner(period_ns, static_cast<int64_t>(profile.master.phase_margin_us * 1e3),
                 profile.master.phase_align),
         link(profile.net.link_timeout_ms) {
-    if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, slave_hand);
+    if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, vr_hand);
   }
 
   // ---- single-thread mode --------------------------------------------------------------------
@@ -82,10 +86,18 @@ struct MasterEngine::Impl {
     if (video) {
       const int slice_us = p.threading.time_slice_us;
       (void)video->decodeStep(slice_us > 0 ? nowNs() + int64_t{slice_us} * 1000 : INT64_MAX);
-      if (t.index % render_every == 0) video->renderTick();
     }
+    if (t.index % render_every == 0) renderTick();
     setRealtimeSection(true);
     return shift;
+  }
+
+  // The render stage: the VR arm's displayed pose for this frame, then the video composition.
+  // Real-time safe.
+  void renderTick() noexcept {
+    Pose shown;
+    if (vr.step(nowNs(), shown)) vr_hand.write(shown);
+    if (video) video->renderTick();
   }
 
   // ---- haptic thread (real-time) -------------------------------------------------------------
@@ -108,6 +120,9 @@ struct MasterEngine::Impl {
       Pose hand;
       if (slave_hand.read(hand)) {
         mapping.reanchor(hand);
+        gate.reset(hand);
+        vr.resync();
+        last_commanded = hand;
         anchored = true;
       }
     }
@@ -115,7 +130,7 @@ struct MasterEngine::Impl {
       const Pose target = mapping.update(hs.X_device_stylus, hs.buttons);
       hand_target.write(target);
       if (t.index % static_cast<uint64_t>(p.master.command_divider) == 0) {
-        sendCommand(target, hs.buttons);
+        commandTick(target, hs.buttons, now);
       }
     }
 
@@ -171,10 +186,36 @@ struct MasterEngine::Impl {
     return aligner.onTick(t.deadline_ns, fresh, newest.arrival_ns);
   }
 
-  void sendCommand(const Pose& target, uint32_t buttons) noexcept {
+  // The sync mode's gate decides what goes out; the display stage hears of every command sent.
+  // Real-time safe.
+  void commandTick(const Pose& target, uint32_t buttons, int64_t now) noexcept {
+    const CommandGate::Decision d = gate.onTick(target, now, vr.outcomeSeq());
+    if (d.send) {
+      const int64_t sent_ns = nowNs();
+      const uint32_t flags = d.gated ? net::kCommandReportResult : 0;
+      sendCommand(d.target, buttons, flags, sent_ns);
+      vr.commandSent(command_seq, sent_ns, d.target, d.changed);
+      if (d.gated) {
+        // Busy until the outcome; a lost report ends it after the predicted round trip and
+        // motion plus sync.blocking_timeout_ms.
+        net::ClockEstimate ce;
+        const int64_t rtt = clock.read(ce) && ce.valid ? ce.rtt_ns : 0;
+        const double L_mm = (d.target.p - last_commanded.p).norm() * 1e3;
+        gate.sent(command_seq, sent_ns + rtt + sToNs(vr.model().timeS(L_mm)) +
+                                   msToNs(p.sync.blocking_timeout_ms));
+        bump(commands_gated);
+      }
+      last_commanded = d.target;
+    }
+    vr.setBusy(gate.busy());
+    commands_refused.store(gate.refused(), std::memory_order_relaxed);
+    gate_timeouts.store(gate.timeouts(), std::memory_order_relaxed);
+  }
+
+  void sendCommand(const Pose& target, uint32_t buttons, uint32_t flags, int64_t sent_ns) noexcept {
     std::array<uint8_t, net::kMaxDatagram> buf;
-    const net::Header h{net::MsgType::kCommand, ++command_seq, nowNs()};
-    const size_t n = net::encode(h, net::CommandMsg{target, buttons}, buf);
+    const net::Header h{net::MsgType::kCommand, ++command_seq, sent_ns};
+    const size_t n = net::encode(h, net::CommandMsg{target, buttons, flags}, buf);
     if (channel->sendTo({buf.data(), n}, peer)) {
       bump(commands_sent);
     } else if (command_fail_logged++ == 0) {
@@ -212,6 +253,10 @@ struct MasterEngine::Impl {
       last_seq_from_slave = m.header.seq;
     } else if (const auto* cs = std::get_if<net::CameraStateMsg>(&m.payload)) {
       camera_state.write(*cs);
+    } else if (const auto* mr = std::get_if<net::MotionReportMsg>(&m.payload)) {
+      vr.motionReport(*mr);
+    } else if (const auto* as = std::get_if<net::ArmStateMsg>(&m.payload)) {
+      vr.armState(*as);
     } else {
       bump(wrong_direction);
     }
@@ -304,6 +349,15 @@ struct MasterEngine::Impl {
   uint64_t render_every;  // single mode: render every this many haptic ticks
   std::vector<int> cpus;
   detail::ProcessCpu cpu;
+
+  // The VR arm's synchronisation: the gate in the haptic thread, the display in the render stage.
+  CommandGate gate;
+  VrSync vr;
+  Mailbox<Pose> vr_hand;  // the displayed hand pose, render stage -> compositor
+  Pose last_commanded;
+  std::atomic<uint64_t> commands_gated{0};
+  std::atomic<uint64_t> commands_refused{0};
+  std::atomic<uint64_t> gate_timeouts{0};
 
   // Video path (video.enabled): in multi mode on its own receive, decode and render threads.
   // video_io first: the video stage's socket and timer must go before their io_context.
@@ -438,14 +492,15 @@ void MasterEngine::start() {
         m.decode_thread =
             detail::startThread(detail::rtConfig(p, "tele-m-decode", th.decode_priority, m.cpus),
                                 [&m] { m.video->decodeLoop(m.p.threading.time_slice_us); });
-        m.render = std::make_unique<PeriodicThread>(
-            detail::rtConfig(p, "tele-m-render", th.render_priority, m.cpus),
-            static_cast<int64_t>(std::llround(1e9 / p.video.render_hz)), [&m](const TickInfo&) {
-              m.video->renderTick();
-              return int64_t{0};
-            });
-        m.render->start();
       }
+      // The render stage runs with or without video: the VR arm is always displayed.
+      m.render = std::make_unique<PeriodicThread>(
+          detail::rtConfig(p, "tele-m-render", th.render_priority, m.cpus),
+          static_cast<int64_t>(std::llround(1e9 / p.video.render_hz)), [&m](const TickInfo&) {
+            m.renderTick();
+            return int64_t{0};
+          });
+      m.render->start();
     }
     m.haptic = std::make_unique<PeriodicThread>(
         detail::rtConfig(p, m.single ? "tele-m-single" : "tele-m-haptic", th.haptic_priority,
@@ -496,6 +551,10 @@ uint32_t MasterEngine::sendCameraControl(net::CameraControlMsg control) {
   return m.channel->sendTo({buf.data(), n}, m.peer) ? control.control_id : 0;
 }
 
+const OperatorView& MasterEngine::operatorView() const {
+  return impl_->vr;
+}
+
 uint16_t MasterEngine::videoPort() const {
   return impl_->video ? impl_->video->localPort() : 0;
 }
@@ -542,6 +601,8 @@ MasterStatus MasterEngine::status() {
       s.camera = cs;
     }
   }
+  s.sync = m.vr.status();
+  s.commands_refused = m.commands_refused.load(std::memory_order_relaxed);
   return s;
 }
 
@@ -617,6 +678,8 @@ nlohmann::json MasterEngine::metrics() const {
                    {"last_control_id", cs.last_control_id},
                    {"frames_sent", cs.frames_sent}};
   }
+  j["sync"] = m.vr.metrics(m.commands_refused.load(), m.gate_timeouts.load());
+  j["sync"]["commands_gated"] = m.commands_gated.load();
   if (m.render) {
     j["render_wake_latency_us"] = histogramJson(m.render->wakeLatencyNs().snapshot(), 1e3);
   }

@@ -241,7 +241,7 @@ void MasterVideo::renderTick() noexcept {
   if (newest != video::FramePool::kNoFrame) {
     compositor_.setVideo(pool_.frame(newest));
   }
-  // The VR arm from the pose the slave reports (inverse kinematics, seeded with the last).
+  // The VR arm at the displayed hand pose (inverse kinematics, seeded with the last).
   Pose hand;
   if (arm_pose_.read(hand)) {
     JointVector q;

@@ -39,8 +39,9 @@ namespace tele::detail {
 
 class MasterVideo {
  public:
-  // `clock` and `arm_pose` (the slave's reported hand pose, for the VR view) are written by the
-  // master's receive thread and must outlive this. Allocates every buffer.
+  // `clock` (written by the master's receive thread) and `arm_pose` (the VR arm's displayed hand
+  // pose, written by the render stage just before renderTick()) must outlive this. Allocates
+  // every buffer.
   MasterVideo(const Profile& p, const Mailbox<net::ClockEstimate>& clock,
               const Mailbox<Pose>& arm_pose);
   ~MasterVideo();

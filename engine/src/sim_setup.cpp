@@ -44,6 +44,8 @@ ScriptedOperatorParams scriptedOperatorParams(const Profile& p) {
   o.tremor_m = p.op.tremor_m;
   o.max_force_N = p.master.max_force_N;
   o.repeat = p.op.repeat;
+  o.wait_for_arm = p.op.wait_for_arm;
+  o.arrive_tolerance_m = p.op.arrive_tolerance_mm * 1e-3;
   return o;
 }
 

@@ -20,7 +20,26 @@ namespace {
 struct CommandArrival {
   net::CommandMsg cmd;
   uint32_t seq = 0;
+  int64_t sent_ns = 0;      // master clock (the command's header)
+  int64_t received_ns = 0;  // slave clock
 };
+
+// The motion in progress, as the control thread reports it (MotionReportMsg).
+struct MotionTrack {
+  bool moving = false;
+  uint32_t motion_id = 0;
+  uint32_t replans = 0;
+  int64_t start_ns = 0;
+  int64_t segment_ns = 0;
+  Pose X_start;
+  Vec3 p_segment = Vec3::Zero();
+  Pose target;
+  double L_mm = 0.0;
+  CommandArrival cmd;  // the command of the latest (re)plan
+};
+
+// The arm came to rest this close to its target: arrived; farther: stopped short.
+constexpr double kArrivedTolerance_m = 1e-3;
 
 void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
   a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
@@ -38,6 +57,9 @@ struct SlaveEngine::Impl {
         period_ns(static_cast<int64_t>(std::llround(1e9 / profile.slave.control_rate_hz))),
         fts_divider(
             static_cast<uint64_t>(std::llround(profile.slave.control_rate_hz / f.rateHz()))),
+        arm_state_divider(std::max<uint64_t>(
+            1, static_cast<uint64_t>(
+                   std::llround(profile.slave.control_rate_hz / profile.sync.arm_state_hz)))),
         link(profile.net.link_timeout_ms) {
     if (f.rateHz() <= 0.0 || f.rateHz() > profile.slave.control_rate_hz) {
       throw ConfigError("force-torque sensor rate " + std::to_string(f.rateHz()) +
@@ -66,9 +88,18 @@ struct SlaveEngine::Impl {
 
   // ---- control thread (real-time) ------------------------------------------------------------
 
-  // One control tick: newest command to the arm, arm stepped, FTS sampled and sent. Real-time safe.
+  // One control tick: the arm stepped to now (a motion that ends is reported), the newest command
+  // handed to it (a motion that starts is reported), the arm state and the FTS sampled and sent.
+  // Real-time safe.
   int64_t controlTick(const TickInfo& t) noexcept {
     const int64_t now = clock.now();
+    arm.update(now);
+    if (track.moving && !arm.state().moving) {
+      const bool arrived =
+          (arm.state().X_base_hand.p - track.target.p).norm() <= kArrivedTolerance_m;
+      sendMotionReport(arrived ? net::MotionEvent::kCompleted : net::MotionEvent::kStopped, now);
+      track.moving = false;
+    }
 
     // Only the newest command matters; older ones in the ring are superseded.
     CommandArrival c;
@@ -78,22 +109,108 @@ struct SlaveEngine::Impl {
       got = true;
       newest_cmd = c;
     }
-    if (got) {
-      switch (arm.commandHandPose(newest_cmd.cmd.X_base_hand, now)) {
-        case CommandResult::kAccepted: bump(commands_applied); break;
-        case CommandResult::kUnchanged: bump(commands_unchanged); break;
-        case CommandResult::kUnreachable: bump(commands_unreachable); break;
-        case CommandResult::kInvalid: bump(commands_invalid); break;
-      }
-      last_applied_seq.store(newest_cmd.seq, std::memory_order_relaxed);
-    }
-    arm.update(now);
+    if (got) applyCommand(newest_cmd, now);
     const ArmState& st = arm.state();
     hand.write(st.X_base_hand);
     moving.store(st.moving, std::memory_order_relaxed);
 
+    if (t.index % arm_state_divider == 0) sendArmState(st, now);
     if (t.index % fts_divider == 0) sampleAndSend(st);
     return 0;
+  }
+
+  // Real-time safe.
+  void applyCommand(const CommandArrival& c, int64_t now) noexcept {
+    const Pose before = arm.state().X_base_hand;
+    if (arm.state().moving) bump(commands_while_moving);
+    const CommandResult result = arm.commandHandPose(c.cmd.X_base_hand, now);
+    last_applied_seq.store(c.seq, std::memory_order_relaxed);
+    const bool wants_report = (c.cmd.flags & net::kCommandReportResult) != 0;
+    switch (result) {
+      case CommandResult::kAccepted: bump(commands_applied); break;
+      case CommandResult::kUnchanged:
+        bump(commands_unchanged);
+        if (wants_report) sendOutcome(net::MotionEvent::kUnchanged, c, now);
+        return;
+      case CommandResult::kUnreachable:
+        bump(commands_unreachable);
+        if (wants_report) sendOutcome(net::MotionEvent::kRefused, c, now);
+        return;
+      case CommandResult::kInvalid:
+        bump(commands_invalid);
+        if (wants_report) sendOutcome(net::MotionEvent::kRefused, c, now);
+        return;
+    }
+    const ArmState& st = arm.state();
+    const bool starts = !track.moving || st.motion_id != track.motion_id;
+    if (starts) {
+      track.moving = true;
+      track.motion_id = static_cast<uint32_t>(st.motion_id);
+      track.replans = 0;
+      track.start_ns = now;
+      track.X_start = before;
+    }
+    ++track.replans;
+    track.segment_ns = now;
+    track.p_segment = before.p;
+    track.target = c.cmd.X_base_hand;
+    track.L_mm = (c.cmd.X_base_hand.p - before.p).norm() * 1e3;
+    track.cmd = c;
+    if (starts) sendMotionReport(net::MotionEvent::kStarted, now);
+  }
+
+  // Real-time safe.
+  void sendMotionReport(net::MotionEvent event, int64_t now) noexcept {
+    net::MotionReportMsg r;
+    r.event = event;
+    r.motion_id = track.motion_id;
+    r.command_seq = track.cmd.seq;
+    r.replans = track.replans;
+    r.command_sent_ns = track.cmd.sent_ns;
+    r.command_received_ns = track.cmd.received_ns;
+    r.motion_start_ns = track.start_ns;
+    r.segment_start_ns = track.segment_ns;
+    r.event_ns = now;
+    r.X_start = track.X_start;
+    r.X_final = arm.state().X_base_hand;
+    r.p_segment_start = track.p_segment;
+    r.L_mm = track.L_mm;
+    sendToMaster(r, motion_reports_sent);
+  }
+
+  // The outcome of a reporting command that started no motion. Real-time safe.
+  void sendOutcome(net::MotionEvent event, const CommandArrival& c, int64_t now) noexcept {
+    net::MotionReportMsg r;
+    r.event = event;
+    r.motion_id = track.motion_id;
+    r.command_seq = c.seq;
+    r.command_sent_ns = c.sent_ns;
+    r.command_received_ns = c.received_ns;
+    r.motion_start_ns = r.segment_start_ns = r.event_ns = now;
+    r.X_start = r.X_final = arm.state().X_base_hand;
+    r.p_segment_start = r.X_final.p;
+    sendToMaster(r, motion_reports_sent);
+  }
+
+  // Real-time safe.
+  void sendArmState(const ArmState& st, int64_t now) noexcept {
+    net::ArmStateMsg m;
+    m.sampled_ns = now;
+    m.X_base_hand = st.X_base_hand;
+    m.q = st.q;
+    m.motion_id = static_cast<uint32_t>(st.motion_id);
+    m.moving = st.moving;
+    sendToMaster(m, arm_states_sent);
+  }
+
+  // From the control thread (its own sequence numbers), to whoever the master is. Real-time safe.
+  void sendToMaster(const net::Payload& payload, std::atomic<uint64_t>& sent) noexcept {
+    net::PeerAddress to;
+    if (!peer.read(to)) return;
+    std::array<uint8_t, net::kMaxDatagram> buf;
+    const size_t n =
+        net::encode(net::Header{net::typeOf(payload), ++control_seq, clock.now()}, payload, buf);
+    if (n != 0 && channel->sendTo({buf.data(), n}, to)) bump(sent);
   }
 
   void sampleAndSend(const ArmState& st) noexcept {
@@ -164,7 +281,9 @@ struct SlaveEngine::Impl {
       have_cmd = true;
       last_cmd_sender_ns = m.header.sender_ns;
       bump(commands_received);
-      if (!cmd_ring.tryPush(CommandArrival{*c, m.header.seq})) bump(cmd_ring_overflow);
+      if (!cmd_ring.tryPush(CommandArrival{*c, m.header.seq, m.header.sender_ns, t})) {
+        bump(cmd_ring_overflow);
+      }
     } else if (ping) {
       const net::ClockPongMsg pong{ping->ping_id, ping->t1_ns, t, clock.now()};
       sendFromNet(pong, pong.t3_ns);
@@ -220,6 +339,7 @@ struct SlaveEngine::Impl {
   detail::SideClock clock;
   int64_t period_ns;
   uint64_t fts_divider;
+  uint64_t arm_state_divider;
   asio::io_context io;
   std::unique_ptr<net::UdpChannel> channel;
   asio::steady_timer heartbeat_timer{io};
@@ -246,6 +366,11 @@ struct SlaveEngine::Impl {
 
   // Control-thread state.
   CommandArrival newest_cmd;
+  MotionTrack track;
+  uint32_t control_seq = 0;  // sequence of the control thread's reports and arm states
+  std::atomic<uint64_t> motion_reports_sent{0};
+  std::atomic<uint64_t> commands_while_moving{0};  // blocking mode keeps this at zero
+  std::atomic<uint64_t> arm_states_sent{0};
   int tare_count = 0;
   Wrench tare_sum;
   Wrench bias;
@@ -427,6 +552,9 @@ nlohmann::json SlaveEngine::metrics() const {
        {{"samples", s.tare_count},
         {"bias_N", {s.bias.force_N[0], s.bias.force_N[1], s.bias.force_N[2]}}}},
       {"arm", {{"motions", s.arm.state().motion_id}, {"moving", s.moving.load()}}},
+      {"motion_reports_sent", s.motion_reports_sent.load()},
+      {"commands_while_moving", s.commands_while_moving.load()},
+      {"arm_states_sent", s.arm_states_sent.load()},
       {"link",
        {{"state", s.link.state(s.clock.now())},
         {"master", masterAddress(s)},

@@ -19,8 +19,10 @@ constexpr double kUnitQuatTolerance = 1e-3;
 static_assert(kVideoFragmentFixedSize == 4 + 2 + 2 + 8 + 4 + 4 + 2 + 2 + 1 + 1 + 2);
 static_assert(kCameraControlSize == 1 + 1 + 2 + 2 + 2 + 4 + 4 + 3 * 8);
 static_assert(kCameraStateSize == 3 * 8 + 4 + 4 + 4 + 2 + 2 + 1 + 1 + 6);
+static_assert(kMotionReportSize == 1 + 3 + 4 + 4 + 4 + 4 + 5 * 8 + 2 * (3 * 8 + 4 * 8) + 3 * 8 + 8);
+static_assert(kArmStateSize == 8 + 3 * 8 + 4 * 8 + kArmJoints * 8 + 4 + 1 + 3);
 // typeOf() and encode() know every alternative; a new one must be added to both.
-static_assert(std::variant_size_v<Payload> == 8);
+static_assert(std::variant_size_v<Payload> == 10);
 constexpr double kPi = std::numbers::pi;
 constexpr uint8_t kMinJpegQuality = 1;
 constexpr uint8_t kMaxJpegQuality = 100;
@@ -114,10 +116,42 @@ bool unitQuat(const Quat& q) {
   return std::abs(q.norm() - 1.0) <= kUnitQuatTolerance;
 }
 
+bool finitePose(const Pose& X) {
+  return X.p.allFinite() && X.q.coeffs().allFinite();
+}
+
+bool withinRange(const Vec3& p) {
+  return p.norm() <= kMaxCommandRange_m;
+}
+
 DecodeError checkPose(const Pose& X) {
-  if (!X.p.allFinite() || !X.q.coeffs().allFinite()) return DecodeError::kNonFinite;
+  if (!finitePose(X)) return DecodeError::kNonFinite;
   if (!unitQuat(X.q)) return DecodeError::kBadQuaternion;
-  if (X.p.norm() > kMaxCommandRange_m) return DecodeError::kOutOfRange;
+  if (!withinRange(X.p)) return DecodeError::kOutOfRange;
+  return DecodeError::kOk;
+}
+
+// The numeric fields of a motion report, each class of fault checked over all of them first, so
+// that a report with several faults gets the same reason whichever field holds them.
+DecodeError checkMotionReport(const MotionReportMsg& m) {
+  if (!finitePose(m.X_start) || !finitePose(m.X_final) || !m.p_segment_start.allFinite() ||
+      !std::isfinite(m.L_mm)) {
+    return DecodeError::kNonFinite;
+  }
+  if (!unitQuat(m.X_start.q) || !unitQuat(m.X_final.q)) return DecodeError::kBadQuaternion;
+  if (!withinRange(m.X_start.p) || !withinRange(m.X_final.p) || !withinRange(m.p_segment_start)) {
+    return DecodeError::kOutOfRange;
+  }
+  if (!(m.L_mm >= 0.0 && m.L_mm <= kMaxMotionDistance_mm)) return DecodeError::kOutOfRange;
+  return DecodeError::kOk;
+}
+
+// The numeric fields of an arm state, in the same order of reasons as a motion report.
+DecodeError checkArmState(const ArmStateMsg& s) {
+  if (!finitePose(s.X_base_hand) || !s.q.allFinite()) return DecodeError::kNonFinite;
+  if (!unitQuat(s.X_base_hand.q)) return DecodeError::kBadQuaternion;
+  if (!withinRange(s.X_base_hand.p)) return DecodeError::kOutOfRange;
+  if (s.q.cwiseAbs().maxCoeff() > kMaxJointAngle_rad) return DecodeError::kOutOfRange;
   return DecodeError::kOk;
 }
 
@@ -158,7 +192,9 @@ MsgType typeOf(const Payload& p) noexcept {
     case 4: return MsgType::kClockPong;
     case 5: return MsgType::kVideoFragment;
     case 6: return MsgType::kCameraControl;
-    default: return MsgType::kCameraState;
+    case 7: return MsgType::kCameraState;
+    case 8: return MsgType::kMotionReport;
+    default: return MsgType::kArmState;
   }
 }
 
@@ -192,6 +228,8 @@ size_t payloadSize(MsgType t) noexcept {
     case MsgType::kVideoFragment: return kVideoFragmentFixedSize;
     case MsgType::kCameraControl: return kCameraControlSize;
     case MsgType::kCameraState: return kCameraStateSize;
+    case MsgType::kMotionReport: return kMotionReportSize;
+    case MsgType::kArmState: return kArmStateSize;
     default: return 0;
   }
 }
@@ -215,7 +253,7 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
     w.vec3(c->X_base_hand.p);
     w.quat(c->X_base_hand.q);
     w.u32(c->buttons);
-    w.u32(0);
+    w.u32(c->flags);
   } else if (const auto* f = std::get_if<FtSampleMsg>(&p)) {
     w.u64(f->sample_index);
     w.i64(f->sensed_ns);
@@ -276,6 +314,32 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
     w.u8(cs->quality);
     w.u8(cs->follow_hand ? 1 : 0);
     w.zeros(6);
+  } else if (const auto* mr = std::get_if<MotionReportMsg>(&p)) {
+    w.u8(static_cast<uint8_t>(mr->event));
+    w.zeros(3);
+    w.u32(mr->motion_id);
+    w.u32(mr->command_seq);
+    w.u32(mr->replans);
+    w.zeros(4);
+    w.i64(mr->command_sent_ns);
+    w.i64(mr->command_received_ns);
+    w.i64(mr->motion_start_ns);
+    w.i64(mr->segment_start_ns);
+    w.i64(mr->event_ns);
+    w.vec3(mr->X_start.p);
+    w.quat(mr->X_start.q);
+    w.vec3(mr->X_final.p);
+    w.quat(mr->X_final.q);
+    w.vec3(mr->p_segment_start);
+    w.f64(mr->L_mm);
+  } else if (const auto* as = std::get_if<ArmStateMsg>(&p)) {
+    w.i64(as->sampled_ns);
+    w.vec3(as->X_base_hand.p);
+    w.quat(as->X_base_hand.q);
+    for (int i = 0; i < kArmJoints; ++i) w.f64(as->q[i]);
+    w.u32(as->motion_id);
+    w.u8(as->moving ? 1 : 0);
+    w.zeros(3);
   }
   return size;
 }
@@ -289,8 +353,9 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
   if (r.u8() != kProtocolVersion) return DecodeError::kBadVersion;
   const uint8_t type_byte = r.u8();
   const auto type = static_cast<MsgType>(type_byte);
-  const bool defined = (type_byte >= 1 && type_byte <= 5) || (type_byte >= 16 && type_byte <= 19);
+  const bool defined = (type_byte >= 1 && type_byte <= 5) || (type_byte >= 16 && type_byte <= 20);
   if (!defined) return DecodeError::kUnknownType;
+  // A type defined for a later version but not carried by this one has no payload size.
   if (payloadSize(type) == 0) return DecodeError::kUnsupportedType;
   const uint16_t flags = r.u16();
   out.header.type = type;
@@ -312,7 +377,8 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       c.X_base_hand.p = r.vec3();
       c.X_base_hand.q = r.quat();
       c.buttons = r.u32();
-      if (r.u32() != 0) return DecodeError::kBadFlags;
+      c.flags = r.u32();
+      if ((c.flags & ~kCommandReportResult) != 0) return DecodeError::kBadFlags;
       if (const DecodeError e = checkPose(c.X_base_hand); e != DecodeError::kOk) return e;
       out.payload = c;
       return DecodeError::kOk;
@@ -452,6 +518,51 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       if (follow > 1) return DecodeError::kOutOfRange;
       s.follow_hand = follow == 1;
       out.payload = s;
+      return DecodeError::kOk;
+    }
+    case MsgType::kMotionReport: {
+      MotionReportMsg mr;
+      const uint8_t event = r.u8();
+      bool reserved_zero = r.zeros(3);
+      mr.motion_id = r.u32();
+      mr.command_seq = r.u32();
+      mr.replans = r.u32();
+      reserved_zero = r.zeros(4) && reserved_zero;
+      mr.command_sent_ns = r.i64();
+      mr.command_received_ns = r.i64();
+      mr.motion_start_ns = r.i64();
+      mr.segment_start_ns = r.i64();
+      mr.event_ns = r.i64();
+      mr.X_start.p = r.vec3();
+      mr.X_start.q = r.quat();
+      mr.X_final.p = r.vec3();
+      mr.X_final.q = r.quat();
+      mr.p_segment_start = r.vec3();
+      mr.L_mm = r.f64();
+      if (!reserved_zero) return DecodeError::kBadFlags;
+      // Unknown events are rejected before the cast, so a decoded event is always a declared one.
+      if (event < static_cast<uint8_t>(MotionEvent::kStarted) ||
+          event > static_cast<uint8_t>(MotionEvent::kRefused)) {
+        return DecodeError::kOutOfRange;
+      }
+      mr.event = static_cast<MotionEvent>(event);
+      if (const DecodeError e = checkMotionReport(mr); e != DecodeError::kOk) return e;
+      out.payload = mr;
+      return DecodeError::kOk;
+    }
+    case MsgType::kArmState: {
+      ArmStateMsg as;
+      as.sampled_ns = r.i64();
+      as.X_base_hand.p = r.vec3();
+      as.X_base_hand.q = r.quat();
+      for (int i = 0; i < kArmJoints; ++i) as.q[i] = r.f64();
+      as.motion_id = r.u32();
+      const uint8_t moving = r.u8();
+      if (!r.zeros(3)) return DecodeError::kBadFlags;
+      if (const DecodeError e = checkArmState(as); e != DecodeError::kOk) return e;
+      if (moving > 1) return DecodeError::kOutOfRange;
+      as.moving = moving == 1;
+      out.payload = as;
       return DecodeError::kOk;
     }
     default: return DecodeError::kUnsupportedType;

@@ -177,8 +177,11 @@ std::string renderSvg(const Plot& plot) {
                  (s.dashed ? "2.5" : "3.5") + "\" fill=\"" + xmlEscape(s.color) + "\"/>\n";
     }
     if (pts.empty()) continue;
-    svg += "<polyline fill=\"none\" " + strokeOf(s.color, s.dashed, s.dashed ? 1.4 : 2.0) +
-           " points=\"" + pts + "\"/>\n" + markers;
+    if (!s.markers_only) {
+      svg += "<polyline fill=\"none\" " + strokeOf(s.color, s.dashed, s.dashed ? 1.4 : 2.0) +
+             " points=\"" + pts + "\"/>\n";
+    }
+    if (!s.line_only) svg += markers;
   }
 
   // Legend: a sample of each named line, the reference, then the notes.
@@ -186,7 +189,14 @@ std::string renderSvg(const Plot& plot) {
   double ly = kTop + 8;
   for (const auto& s : plot.series) {
     if (s.name.empty()) continue;
-    svg += line(lx, ly, lx + 28, ly, strokeOf(s.color, s.dashed, 2.0));
+    // A scatter's sample is one dot: a zero-length line with round caps, the marker's size.
+    if (s.markers_only) {
+      svg +=
+          line(lx + 14, ly, lx + 14, ly,
+               "stroke=\"" + xmlEscape(s.color) + "\" stroke-width=\"7\" stroke-linecap=\"round\"");
+    } else {
+      svg += line(lx, ly, lx + 28, ly, strokeOf(s.color, s.dashed, 2.0));
+    }
     svg += text(lx + 36, ly + 4, s.name);
     ly += kLegendRow;
   }

@@ -1,7 +1,7 @@
 // A small line-plot writer producing self-contained SVG (no external fonts, styles or scripts),
-// for tele-sweep's figures: a title, x and y axes with "nice" ticks, grid lines and labels, one
-// polyline with a circle per point for each series, an optional horizontal reference line and a
-// legend.
+// for tele-sweep's and tele-calibrate's figures: a title, x and y axes with "nice" ticks, grid
+// lines and labels, one polyline with a circle per point for each series (or only the circles, or
+// only the line), an optional horizontal reference line and a legend.
 //
 //   tele::sweep::Plot plot{"FT delay vs frame rate", "frame rate [frames/s]", "FT delay [ms]"};
 //   plot.series.push_back({"multi-thread", "#2166ac", false, {{2, 5.3}, {5, 5.4}}});
@@ -23,6 +23,8 @@ struct Series {
   std::string color;  // any SVG colour, e.g. "#b2182b"
   bool dashed = false;
   std::vector<std::pair<double, double>> points;  // (x, y), joined in this order
+  bool markers_only = false;  // a scatter: circles, no line (a dot in the legend)
+  bool line_only = false;     // a line without circles, e.g. a fitted or reference curve
 };
 
 struct Plot {
@@ -38,7 +40,9 @@ struct Plot {
 };
 
 // The plot as an SVG document: one <polyline> per series with at least one finite point and one
-// <circle> per finite point; the legend and the reference line use <line> only.
+// <circle> per finite point, but no polyline for a markers_only series and no circles for a
+// line_only one; the legend and the reference line use <line> only (a scatter's legend dot is a
+// zero-length line with round caps).
 std::string renderSvg(const Plot& plot);
 
 // An axis range covering [lo, hi] in steps of 1, 2 or 5 times a power of ten, about `target`

@@ -10,22 +10,11 @@
 //   tele-sweep --profile sweep-paper --out out/sweep-paper
 //   tele-sweep --grid threading.mode=single,multi --grid video.fps=2,5 --duration 5 --out out/s
 //   tele-sweep --profile sweep-paper --dry-run
-#include <fcntl.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
-
-#include <cerrno>
-#include <chrono>
-#include <cmath>
-#include <csignal>
-#include <cstring>
-#include <ctime>
 #include <filesystem>
-#include <fstream>
 #include <iostream>
 #include <thread>
 
+#include "demo_runner.hpp"
 #include "svg_plot.hpp"
 #include "sweep_figures.hpp"
 #include "sweep_grid.hpp"
@@ -37,143 +26,12 @@
 #include "tele/threads/realtime.hpp"
 #include "tele/threads/signals.hpp"
 
-extern char** environ;
-
 namespace fs = std::filesystem;
 namespace sw = tele::sweep;
-
-namespace {
-
-// What one tele-demo session costs beyond --duration: starting three processes, waiting for
-// each to be ready, stopping them and writing the metrics (1.0-1.1 s measured on the 2-CPU VM).
-constexpr double kRunOverhead_s = 1.2;
-// A run that takes this much longer than --duration is hung; tele-demo's own start-up and
-// stop timeouts add up to less.
-constexpr double kRunTimeout_s = 120.0;
-
-// "1:02:03" or "2:03".
-std::string clockText(double s) {
-  const long t = std::lround(std::max(0.0, s));
-  char buf[32];
-  if (t >= 3600)
-    std::snprintf(buf, sizeof buf, "%ld:%02ld:%02ld", t / 3600, t / 60 % 60, t % 60);
-  else
-    std::snprintf(buf, sizeof buf, "%ld:%02ld", t / 60, t % 60);
-  return buf;
-}
-
-std::string fixed(double v, int decimals) {
-  if (!std::isfinite(v)) return "n/a";
-  char buf[48];
-  std::snprintf(buf, sizeof buf, "%.*f", decimals, v);
-  return buf;
-}
-
-std::string isoNow() {
-  const std::time_t t = std::time(nullptr);
-  std::tm tm{};
-  localtime_r(&t, &tm);
-  char buf[40];
-  std::strftime(buf, sizeof buf, "%Y-%m-%dT%H:%M:%S%z", &tm);
-  return buf;
-}
-
-std::string hostName() {
-  char buf[256] = {};
-  return gethostname(buf, sizeof buf - 1) == 0 ? buf : "";
-}
-
-// The last non-empty line of a log, for a one-line failure message.
-std::string lastLine(const fs::path& path) {
-  std::ifstream in(path);
-  std::string last;
-  for (std::string l; std::getline(in, l);) {
-    if (l.find_first_not_of(" \t\r") != std::string::npos) last = l;
-  }
-  return last;
-}
-
-// Writes through a temporary file, so a reader never sees half a table.
-void writeText(const fs::path& path, const std::string& text) {
-  const fs::path tmp = path.string() + ".tmp";
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    out << text;
-    if (!out.flush()) throw tele::Error("cannot write " + tmp.string());
-  }
-  fs::rename(tmp, path);
-}
-
-// tele-demo beside this binary (an install), else in the build tree's apps/ (as tele-ft-bench).
-fs::path findDemo() {
-  const fs::path bin = fs::read_symlink("/proc/self/exe").parent_path();
-  for (const fs::path& p : {bin / "tele-demo", bin.parent_path() / "apps" / "tele-demo"}) {
-    if (fs::exists(p)) return p;
-  }
-  throw tele::Error("cannot find tele-demo beside " + bin.string() +
-                    " or in the build tree's apps/");
-}
-
-struct RunExit {
-  int code = 0;  // exit code; 128 + N when killed by signal N
-  bool timed_out = false;
-};
-
-// Runs `argv` with stdout and stderr into `log` and waits for it. A stop signal to tele-sweep
-// is passed on as SIGTERM, so the session ends cleanly with its metrics; so is a hung run.
-RunExit runLogged(const std::vector<std::string>& argv, const fs::path& log,
-                  tele::StopSignals& stop, double timeout_s) {
-  std::vector<char*> cargv;
-  for (const auto& a : argv) cargv.push_back(const_cast<char*>(a.c_str()));
-  cargv.push_back(nullptr);
-  posix_spawn_file_actions_t fa;
-  posix_spawn_file_actions_init(&fa);
-  posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&fa, 1, log.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_adddup2(&fa, 1, 2);
-  // The child starts with the signals that tele-sweep blocks (StopSignals) unblocked.
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t none, stops;
-  sigemptyset(&none);
-  sigemptyset(&stops);
-  sigaddset(&stops, SIGINT);
-  sigaddset(&stops, SIGTERM);
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setsigdefault(&attr, &stops);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, cargv[0], &fa, &attr, cargv.data(), environ);
-  posix_spawn_file_actions_destroy(&fa);
-  posix_spawnattr_destroy(&attr);
-  if (rc != 0) throw tele::Error("cannot start " + argv[0] + ": " + std::strerror(rc));
-
-  // Poll for its end; ask it to stop on a signal or past the deadline, kill it if it will not.
-  RunExit e;
-  const int64_t deadline = tele::nowNs() + tele::sToNs(timeout_s);
-  int64_t kill_at = 0;
-  int status = 0;
-  while (true) {
-    const pid_t r = waitpid(pid, &status, WNOHANG);
-    if (r == pid) break;
-    if (r < 0 && errno != EINTR) throw tele::Error("waitpid: " + std::string(std::strerror(errno)));
-    if (kill_at == 0) {
-      const bool stopping = stop.wait(0.02);
-      e.timed_out = !stopping && tele::nowNs() > deadline;
-      if (stopping || e.timed_out) {
-        kill(pid, SIGTERM);
-        kill_at = tele::nowNs() + tele::sToNs(20.0);
-      }
-    } else {
-      std::this_thread::sleep_for(std::chrono::milliseconds(20));
-      if (tele::nowNs() > kill_at) kill(pid, SIGKILL);
-    }
-  }
-  e.code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  return e;
-}
-
-}  // namespace
+using sw::clockText;
+using sw::fixed;
+using sw::isoNow;
+using sw::kRunOverhead_s;
 
 int main(int argc, char** argv) {
   tele::StopSignals stop;
@@ -253,7 +111,7 @@ int main(int argc, char** argv) {
       return 0;
     }
 
-    const fs::path demo = findDemo();
+    const fs::path demo = sw::findDemo();
     const fs::path out_dir(out);
     fs::create_directories(out_dir / "runs");
     const std::vector<std::string> columns = sw::csvColumns(axes);
@@ -271,7 +129,7 @@ int main(int argc, char** argv) {
                            {"status", "running"},
                            {"tele_demo", demo.string()},
                            {"host",
-                            {{"name", hostName()},
+                            {{"name", sw::hostName()},
                              {"cpus", std::thread::hardware_concurrency()},
                              {"cpus_allowed", tele::onlineCpus().size()}}}};
     meta["grid"] = nlohmann::json::array();
@@ -289,11 +147,11 @@ int main(int argc, char** argv) {
 
     // The table and both figures after every point, so a long sweep can be watched.
     auto writeOutputs = [&] {
-      writeText(out_dir / "sweep.csv", sw::renderCsv(rows, columns));
-      writeText(out_dir / "fig8_ft_delay_vs_compression.svg",
-                sw::renderSvg(sw::ftDelayFigure(rows, axes, sw::fig8Spec())));
-      writeText(out_dir / "fig9_ft_delay_vs_fps.svg",
-                sw::renderSvg(sw::ftDelayFigure(rows, axes, sw::fig9Spec())));
+      sw::writeText(out_dir / "sweep.csv", sw::renderCsv(rows, columns));
+      sw::writeText(out_dir / "fig8_ft_delay_vs_compression.svg",
+                    sw::renderSvg(sw::ftDelayFigure(rows, axes, sw::fig8Spec())));
+      sw::writeText(out_dir / "fig9_ft_delay_vs_fps.svg",
+                    sw::renderSvg(sw::ftDelayFigure(rows, axes, sw::fig9Spec())));
     };
     auto finish = [&](const std::string& status) {
       writeOutputs();
@@ -310,47 +168,22 @@ int main(int argc, char** argv) {
       for (int r = 0; r < repeats; ++r) {
         const std::string run_name = pt.name() + "_r" + std::to_string(r);
         const fs::path dir = out_dir / "runs" / run_name;
-        const fs::path log = dir / "demo.log";
-        fs::remove_all(dir);
-        fs::create_directories(dir);
-        std::vector<std::string> cmd = {demo.string(), "--profile", args.profile};
-        for (const auto& s : pt.overrides(base_sets)) cmd.insert(cmd.end(), {"--set", s});
-        cmd.insert(cmd.end(),
-                   {"--duration", std::to_string(duration_s), "--metrics-dir", dir.string()});
-        const int64_t t_run = tele::nowNs();
-        const RunExit e = runLogged(cmd, log, stop, duration_s + kRunTimeout_s);
+        const sw::DemoResult res = sw::runDemoSession(
+            demo, {args.profile, pt.overrides(base_sets), duration_s, dir, p.link.enabled}, stop);
 
         // A stop signal ends the sweep with what it has; a failed run ends it with its log.
-        if (stop.stopped()) {
+        if (res.interrupted) {
           finish("interrupted");
           throw tele::Error("interrupted by signal " + std::to_string(stop.signal()) + " after " +
                             std::to_string(done) + " of " + std::to_string(total_runs) +
                             " runs; partial results in " + out);
         }
-        std::string why;
-        if (e.timed_out)
-          why = "did not finish within " + fixed(duration_s + kRunTimeout_s, 0) + " s";
-        else if (e.code != 0)
-          why = "tele-demo exited with code " + std::to_string(e.code) + ": " + lastLine(log);
-        std::vector<std::string> expected = {"master.json", "slave.json"};
-        if (p.link.enabled) expected.emplace_back("link.json");
-        for (const auto& f : expected) {
-          if (why.empty() && !fs::exists(dir / f)) why = "tele-demo wrote no " + f;
-        }
-        nlohmann::json master;
-        if (why.empty()) {
-          try {
-            master = tele::readJsonFile((dir / "master.json").string());
-          } catch (const tele::Error& err) {
-            why = err.what();
-          }
-        }
-        if (!why.empty()) {
+        if (!res.failure.empty()) {
           finish("failed: run " + run_name);
-          throw tele::Error("run " + run_name + " (" + pt.describe() + ") failed: " + why +
-                            "; log: " + log.string());
+          throw tele::Error("run " + run_name + " (" + pt.describe() + ") failed: " + res.failure +
+                            "; log: " + res.log.string());
         }
-        runs.push_back(sw::readRunMetrics(master));
+        runs.push_back(sw::readRunMetrics(res.master));
 
         // Progress: this run's FT delay, and the time left at the mean pace so far.
         ++done;
@@ -360,9 +193,9 @@ int main(int argc, char** argv) {
         const auto& m = runs.back().values;
         std::cout << "[" << done << "/" << total_runs << "] " << run_name << ": FT delay p50 "
                   << fixed(m.at("ft_delay_ms_p50"), 3) << " ms, p99 "
-                  << fixed(m.at("ft_delay_ms_p99"), 3) << " ms; run "
-                  << fixed(tele::nsToS(tele::nowNs() - t_run), 1) << " s, elapsed "
-                  << clockText(elapsed_s) << ", ETA " << clockText(eta_s) << std::endl;
+                  << fixed(m.at("ft_delay_ms_p99"), 3) << " ms; run " << fixed(res.wall_s, 1)
+                  << " s, elapsed " << clockText(elapsed_s) << ", ETA " << clockText(eta_s)
+                  << std::endl;
       }
       rows.push_back(sw::makeRow(pt, p, runs));
       writeOutputs();

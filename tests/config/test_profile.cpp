@@ -196,3 +196,29 @@ TEST_CASE("the slave and the link keep off the master's CPUs by default") {
   const Profile own = loadProfile("default", {"threading.cpus=0", "slave.threading.cpus=0"});
   CHECK(effectiveCpus(own, "slave") == std::vector<int>{0});
 }
+
+TEST_CASE("sync keys, and a calibrated motion model file replacing the model keys") {
+  const tele::Profile d = tele::loadProfile("default");
+  CHECK(d.sync.mode == "predictive");
+  CHECK(d.sync.model_a_s_per_mm == 0.022765);
+  CHECK(d.sync.model_b_s == 0.457812);
+  CHECK(d.op.wait_for_arm);
+  CHECK_THROWS_AS(tele::loadProfile("default", {"sync.mode=sometimes"}), tele::ConfigError);
+  CHECK_THROWS_AS(tele::loadProfile("default", {"sync.forgetting=1.5"}), tele::ConfigError);
+  CHECK_THROWS_WITH_AS(tele::loadProfile("default", {"sync.arm_state_hz=2000"}),
+                       doctest::Contains("sync.arm_state_hz"), tele::ConfigError);
+
+  const std::string path = "/tmp/tele_test_motion_model.toml";
+  {
+    std::ofstream out(path);
+    out << "[motion_model]\na_s_per_mm = 0.03\nb_s = 0.4\na_se_s_per_mm = 0.0001\n"
+           "b_se_s = 0.002\nr2 = 0.99\nresidual_s = 0.005\nsamples = 30\nL_min_mm = 2.0\n"
+           "L_max_mm = 60.0\narm = \"sim\"\nprofile = \"default\"\n";
+  }
+  const tele::Profile p = tele::loadProfile("default", {"sync.model_file=" + path});
+  CHECK(p.sync.model_a_s_per_mm == 0.03);
+  CHECK(p.sync.model_b_s == 0.4);
+  std::remove(path.c_str());
+  CHECK_THROWS_WITH_AS(tele::loadProfile("default", {"sync.model_file=" + path}),
+                       doctest::Contains(path.c_str()), tele::ConfigError);
+}

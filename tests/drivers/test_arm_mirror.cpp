@@ -140,8 +140,8 @@ TEST_CASE("arm mirror: a reader thread never sees a torn state while the arm is 
   std::atomic<bool> reader_started{false};
   std::atomic<bool> stop{false};
   std::atomic<int64_t> steps{0};
-  constexpr int kWantedChanges = 2000;   // distinct states the reader must observe
-  constexpr int64_t kMaxSteps = 400000;  // 400 s of arm time: bounds a stuck reader
+  constexpr int kWantedChanges = 2000;    // distinct states the reader must observe
+  constexpr int64_t kMaxSteps = 4000000;  // 4000 s of arm time: bounds a stuck reader
 
   // Control thread: streams targets and steps the arm as fast as it can, as the 1 kHz loop does
   // (faster: more publications overlap the reader's copies).
@@ -153,6 +153,8 @@ TEST_CASE("arm mirror: a reader thread never sees a torn state while the arm is 
       if (i % 20 == 0) (void)arm.commandHandPose(circleTarget(sim, t_ns), t_ns);
       arm.update(t_ns);
       steps.store(i + 1, std::memory_order_relaxed);
+      // On a loaded machine both threads may share one CPU: let the reader in now and then.
+      if (i % 200 == 0) std::this_thread::yield();
     }
     stop.store(true, std::memory_order_release);
   });

@@ -2,10 +2,13 @@
 #include <doctest/doctest.h>
 
 #include <cmath>
+#include <string>
 #include <vector>
 
+#include "rt_guard.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/teleop_mapping.hpp"
+#include "tele/drivers/operator_view.hpp"
 #include "tele/drivers/scripted_operator.hpp"
 #include "tele/drivers/sim_arm.hpp"
 #include "tele/drivers/sim_fts.hpp"
@@ -245,4 +248,252 @@ TEST_CASE("scripted operator drives the simulated arm into contact during the pr
   CHECK(op.peakForceN() > 1.0);
   // Back home at rest after the cycle.
   CHECK((arm.state().X_base_hand.p - arm.homePose().p).norm() < 1e-3);
+}
+
+namespace {
+
+// A display for the operator to watch: the hand where the test puts it, busy or not, or blank.
+struct FakeView final : tele::OperatorView {
+  bool shown = true;
+  bool busy = false;
+  Vec3 p_hand_base = Vec3::Zero();
+  bool look(Vec3& p, bool& b) const noexcept override {
+    if (!shown) return false;
+    p = p_hand_base;
+    b = busy;
+    return true;
+  }
+};
+
+// A display that shows the operator's own hand target `lag_ms` late, as the VR arm of a slow
+// system would: the test records the stylus each ms and moves the display's clock along.
+struct LaggingView final : tele::OperatorView {
+  const std::vector<Vec3>* p_hand_history = nullptr;  // one per ms since the first read
+  size_t now_ms = 0;
+  size_t lag_ms = 0;
+  bool look(Vec3& p, bool& busy) const noexcept override {
+    if (now_ms < lag_ms || now_ms - lag_ms >= p_hand_history->size()) return false;
+    p = (*p_hand_history)[now_ms - lag_ms];
+    busy = false;
+    return true;
+  }
+};
+
+ScriptedOperatorParams waitingParams(const Pose& home) {
+  ScriptedOperatorParams p = paramsAt(home, 6);
+  p.tremor_m = 0.0;  // the held stylus is then exactly still
+  p.wait_for_arm = true;
+  return p;
+}
+
+// The script time (ms) at which the operator leaves home for the first time, from a twin that
+// does not wait.
+int64_t firstDepartureMs(const ScriptedOperator& twin, const Pose& home) {
+  int64_t k = 0;
+  while ((twin.scriptedHandPose(tele::nsToS(k * tele::kNsPerMs)).p - home.p).norm() == 0.0) ++k;
+  return k - 1;
+}
+
+}  // namespace
+
+TEST_CASE("scripted operator: holds at a departure until the display shows the arm there") {
+  const tele::WorkCell cell = tele::WorkCell::standard();
+  const Pose home = homePose();
+  const ScriptedOperatorParams p = waitingParams(home);
+  const ScriptedOperator twin(p, cell);
+  ScriptedOperator op(p, cell);
+  FakeView view;
+  view.p_hand_base = home.p + Vec3(0.0, 0.0, 0.1);  // the displayed arm is far from home
+  op.watch(&view);
+  const int64_t t_leave_ms = firstDepartureMs(twin, home);
+  REQUIRE(t_leave_ms > 300);
+  const auto at_ms = [](int64_t k) { return k * tele::kNsPerMs; };
+
+  // Up to the departure the script runs in real time; from there it holds at home.
+  int64_t k = 0;
+  for (; k <= 8000; ++k) {
+    const Vec3 stylus = op.read(at_ms(k)).X_device_stylus.p;
+    const double t = tele::nsToS(at_ms(k));
+    if (k < t_leave_ms) {
+      CHECK(op.waitedS() == 0.0);
+      CHECK(op.scriptTimeS(at_ms(k)) == t);
+    }
+    REQUIRE(stylus.norm() == 0.0);
+  }
+  CHECK(op.waitedS() == doctest::Approx(8.0 - tele::nsToS(at_ms(t_leave_ms))).epsilon(1e-3));
+  CHECK(op.scriptTimeS(at_ms(k)) < tele::nsToS(at_ms(t_leave_ms + 1)));
+  CHECK(op.phaseAt(op.scriptTimeS(at_ms(k))) == Phase::kApproach);
+  // The arm shown close enough (within arrive_tolerance_m) but busy: still held.
+  view.p_hand_base = home.p + Vec3(0.002, 0.0, -0.001);
+  view.busy = true;
+  for (; k <= 9000; ++k) REQUIRE(op.read(at_ms(k)).X_device_stylus.p.norm() == 0.0);
+  // Nothing displayed: held too.
+  view.busy = false;
+  view.shown = false;
+  for (; k <= 9500; ++k) REQUIRE(op.read(at_ms(k)).X_device_stylus.p.norm() == 0.0);
+  const double waited_s = op.waitedS();
+  CHECK(waited_s == doctest::Approx(9.5 - tele::nsToS(at_ms(t_leave_ms))).epsilon(1e-3));
+
+  // Shown there and not busy: the script goes on from the departure, everything later shifted
+  // by the wait, and the wait stops growing.
+  view.shown = true;
+  (void)op.read(at_ms(k));
+  const double shift_s = op.waitedS();
+  CHECK(shift_s >= waited_s);
+  CHECK(shift_s < waited_s + 0.002);
+  Vec3 p_held_base = Vec3::Zero();
+  double held_since_s = -1.0;
+  for (++k; k <= 30000; ++k) {
+    const double t = tele::nsToS(at_ms(k));
+    const Vec3 p_base = home.p + op.read(at_ms(k)).X_device_stylus.p;
+    if (op.waitedS() == shift_s) {
+      // Running: where the twin is at the shifted time.
+      CHECK((p_base - twin.scriptedHandPose(t - shift_s).p).norm() < 1e-9);
+      CHECK(op.scriptTimeS(at_ms(k)) == doctest::Approx(t - shift_s));
+    } else if (held_since_s < 0.0) {
+      // The next departure: the display still shows home, so the operator holds there.
+      held_since_s = t;
+      p_held_base = p_base;
+    } else {
+      REQUIRE((p_base - p_held_base).norm() == 0.0);
+    }
+  }
+  REQUIRE(held_since_s > 0.0);
+  CHECK((p_held_base - home.p).norm() > 0.05);  // the hover point above the pick
+  CHECK(op.waitedS() == doctest::Approx(shift_s + (30.0 - held_since_s)).epsilon(1e-3));
+  // The display arrives there (within the tolerance): it goes on, for at least a second before
+  // the next departure.
+  view.p_hand_base = p_held_base + Vec3(0.0, 0.0, 0.0029);
+  const double waited2_s = op.waitedS() + 0.001;
+  for (; k <= 31000; ++k) (void)op.read(at_ms(k));
+  CHECK(op.waitedS() <= waited2_s);
+  const Vec3 p_now = home.p + op.read(at_ms(k)).X_device_stylus.p;
+  CHECK((p_now - p_held_base).norm() > 1e-3);
+}
+
+TEST_CASE("scripted operator: without wait_for_arm, or without a view, it ignores the display") {
+  const tele::WorkCell cell = tele::WorkCell::standard();
+  const Pose home = homePose();
+  ScriptedOperatorParams p = paramsAt(home, 6);
+  ScriptedOperator reference(p, cell);
+  ScriptedOperator ignoring(p, cell);
+  FakeView far;
+  far.p_hand_base = home.p + Vec3(0.3, 0.0, 0.0);
+  far.busy = true;
+  ignoring.watch(&far);  // wait_for_arm is false
+  p.wait_for_arm = true;
+  ScriptedOperator unwatched(p, cell);
+  ScriptedOperator unwatching(p, cell);
+  unwatching.watch(&far);
+  unwatching.watch(nullptr);
+  double max_diff = 0.0;
+  for (int64_t k = 0; k < 32000; k += 3) {
+    const int64_t now = k * tele::kNsPerMs;
+    const Vec3 ref = reference.read(now).X_device_stylus.p;
+    max_diff = std::max(max_diff, (ignoring.read(now).X_device_stylus.p - ref).norm());
+    max_diff = std::max(max_diff, (unwatched.read(now).X_device_stylus.p - ref).norm());
+    max_diff = std::max(max_diff, (unwatching.read(now).X_device_stylus.p - ref).norm());
+    CHECK(ignoring.scriptTimeS(now) == tele::nsToS(now));
+  }
+  CHECK(max_diff == 0.0);
+  CHECK(ignoring.waitedS() == 0.0);
+  CHECK(unwatched.waitedS() == 0.0);
+  CHECK(unwatching.waitedS() == 0.0);
+}
+
+TEST_CASE("scripted operator: waits at every work waypoint for a lagging display, then is done") {
+  const tele::WorkCell cell = tele::WorkCell::standard();
+  const Pose home = homePose();
+  ScriptedOperatorParams p = waitingParams(home);
+  p.repeat = false;
+  const ScriptedOperator twin(p, cell);
+  ScriptedOperator op(p, cell);
+  std::vector<Vec3> history;
+  history.reserve(80000);
+  LaggingView view;
+  view.p_hand_history = &history;
+  view.lag_ms = 2000;  // longer than any dwell: every departure waits
+  op.watch(&view);
+  const double cycle_s = op.cycleDurationS();
+  int departures = 0, still_ms = 0;
+  double first_done_s = -1.0;
+  for (size_t k = 0; k < 80000 && first_done_s < 0.0; ++k) {
+    const int64_t now = static_cast<int64_t>(k) * tele::kNsPerMs;
+    view.now_ms = k;
+    Vec3 p_shown = Vec3::Zero();
+    bool busy = false;
+    const bool shown = view.look(p_shown, busy);
+    const Vec3 p_base = home.p + op.read(now).X_device_stylus.p;
+    // Leaving a waypoint (still for a while, now moving): the display showed the arm there.
+    if (!history.empty() && (p_base - history.back()).norm() > 0.0) {
+      if (still_ms > 100) {
+        // Work waypoints (start, touch, press, place) wait for the arm; via points do not.
+        const bool work = departures == 0 || departures == 3 || departures == 4 || departures == 7;
+        CAPTURE(departures);
+        if (work) {
+          CHECK(shown);
+          CHECK((p_shown - history.back()).norm() <= p.arrive_tolerance_m);
+        }
+        ++departures;
+      }
+      still_ms = 0;
+    } else {
+      ++still_ms;
+    }
+    history.push_back(p_base);
+    if (op.done(now)) first_done_s = tele::nsToS(now);
+  }
+  // Every waypoint but the last is left, each work waypoint once the display showed the arm
+  // there; leaving the last (home) ends the task. At the first the display shows nothing before 2
+  // s: 1.5 s held.
+  CHECK(departures == 9);
+  REQUIRE(first_done_s > 0.0);
+  CHECK(op.waitedS() > 1.5);
+  CHECK(first_done_s == doctest::Approx(cycle_s + op.waitedS()).epsilon(1e-3));
+  CHECK(!op.done(tele::sToNs(first_done_s) - tele::kNsPerMs));
+  CHECK(op.phaseAt(op.scriptTimeS(tele::sToNs(first_done_s))) == Phase::kDone);
+  CHECK((history.back() - home.p).norm() == 0.0);
+}
+
+TEST_CASE("scripted operator: done without waiting is the end of a non-repeating cycle") {
+  const tele::WorkCell cell = tele::WorkCell::standard();
+  ScriptedOperatorParams p = paramsAt(homePose(), 2);
+  ScriptedOperator repeating(p, cell);
+  p.repeat = false;
+  ScriptedOperator once(p, cell);
+  CHECK(!once.done(0));  // not started
+  const int64_t t0 = 3 * tele::kNsPerS;
+  (void)once.read(t0);
+  (void)repeating.read(t0);
+  const int64_t end = t0 + tele::sToNs(once.cycleDurationS());
+  CHECK(!once.done(end - tele::kNsPerMs));
+  CHECK(once.done(end + tele::kNsPerMs));
+  CHECK(!repeating.done(end + 10 * tele::kNsPerS));
+}
+
+TEST_CASE("scripted operator: a watching operator's read does not allocate" *
+          doctest::skip(!tele::test::kRtGuardCompiled) *
+          doctest::description("needs the rt guard; compiled out under ASan/TSan")) {
+  if (!tele::test::rtGuardActive()) {
+    MESSAGE(std::string(tele::test::rtGuardStatus()));
+    return;
+  }
+  const tele::WorkCell cell = tele::WorkCell::standard();
+  const Pose home = homePose();
+  ScriptedOperator op(waitingParams(home), cell);
+  FakeView view;
+  view.p_hand_base = home.p;
+  op.watch(&view);
+  tele::test::rtGuardReset();
+  {
+    tele::test::RtSection rt;
+    for (int64_t k = 0; k < 3000; ++k) {
+      view.busy = k < 1500;  // held at the first departure until the display is not busy
+      (void)op.read(k * tele::kNsPerMs);
+      (void)op.waitedS();
+      (void)op.done(k * tele::kNsPerMs);
+    }
+  }
+  CHECK(tele::test::rtGuardCounts().total() == 0);
+  CHECK(op.waitedS() > 0.5);
 }

@@ -34,6 +34,7 @@ struct Session {
     profile.net.slave_video_port = slave.videoPort();
     master_dev = std::make_unique<SimMasterDevices>(profile);
     master = std::make_unique<MasterEngine>(profile, master_dev->op);
+    master_dev->op.watch(&master->operatorView());
     master->start();
   }
   void stop() {
@@ -85,15 +86,23 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     MESSAGE("skipped: " << test::rtGuardStatus());
     return;
   }
-  // In single mode only the servo steps are real-time sections; the guard checks them too.
-  for (const char* mode : {"multi", "single"}) {
+  // In single mode only the servo steps are real-time sections; the guard checks them too. Each
+  // sync mode runs its own path through the haptic gate and the render stage's display.
+  const std::pair<const char*, const char*> configs[] = {
+      {"multi", "predictive"}, {"single", "predictive"}, {"multi", "blocking"}, {"multi", "off"}};
+  for (const auto& [mode, sync] : configs) {
     CAPTURE(mode);
+    CAPTURE(sync);
     test::rtGuardReset();
-    Session s(directProfile({"log.level=off", std::string("threading.mode=") + mode,
-                             std::string("slave.threading.mode=") + mode, "video.fps=15",
-                             "video.width=640", "video.height=480"}));
+    Session s(
+        directProfile({"log.level=off", std::string("threading.mode=") + mode,
+                       std::string("slave.threading.mode=") + mode, "video.fps=15",
+                       "video.width=640", "video.height=480", std::string("sync.mode=") + sync}));
     REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
     REQUIRE(waitFor([&] { return s.master->status().frames_decoded > 10; }, 20.0));
+    if (std::string(sync) == "blocking") {
+      REQUIRE(waitFor([&] { return s.master->status().sync.motions_completed >= 2; }, 20.0));
+    }
     const test::RtGuardCounts c = test::rtGuardCounts();
     s.stop();
     CHECK(c.alloc == 0);

@@ -8,6 +8,7 @@
 #include <array>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <thread>
 
@@ -91,6 +92,51 @@ TEST_CASE("each threading mode carries force and video through the link, process
           30 * m["jpeg_bytes_mean"].get<double>());
     CHECK(r.output.find("Video 640x480") != std::string::npos);
   }
+}
+
+TEST_CASE("each sync mode runs the pick-and-place through the link, processes apart") {
+  const std::string base = (fs::temp_directory_path() / "tele_it_sync").string();
+  fs::remove_all(base);
+  std::map<std::string, nlohmann::json> master, slave;
+  for (const std::string mode : {"off", "predictive", "blocking"}) {
+    CAPTURE(mode);
+    const std::string dir = base + "/" + mode;
+    const RunResult r = run(demoCommand(dir, 5.0, freePort(), freePort(), 12.0) +
+                            " --set video.enabled=false --set sync.mode=" + mode);
+    INFO(r.output);
+    REQUIRE(r.code == 0);
+    master[mode] = tele::readJsonFile(dir + "/master.json");
+    slave[mode] = tele::readJsonFile(dir + "/slave.json");
+    const auto& sy = master[mode]["sync"];
+    CHECK(sy["mode"] == mode);
+    CHECK(sy["discrepancy_mm"]["count"].get<uint64_t>() > 500);  // 100 Hz arm states
+    CHECK(sy["overflow"]["commands"] == 0);
+    CHECK(slave[mode]["motion_reports_sent"].get<uint64_t>() >= 2);
+    CHECK(r.output.find("VR sync " + mode) != std::string::npos);
+  }
+  // Unsynchronised, the VR arm runs ahead of the real one by the arm's lag; the predictive display
+  // stays with it: at least 5 times closer.
+  const double off_p95 = master["off"]["sync"]["discrepancy_mm_p95"];
+  const double pred_p95 = master["predictive"]["sync"]["discrepancy_mm_p95"];
+  CHECK(off_p95 > 20.0);
+  CHECK(pred_p95 * 5.0 < off_p95);
+  CHECK(master["predictive"]["sync"]["mis_operations"] == 0);
+  CHECK(master["off"]["sync"]["mis_operations"].get<uint64_t>() > 10);
+
+  // Blocking: one command at a time, none while the arm moves, the operator's input refused.
+  const auto& bm = master["blocking"];
+  const auto& bs = slave["blocking"];
+  CHECK(bs["commands_while_moving"] == 0);
+  CHECK(bs["commands_received"] == bm["sync"]["commands_gated"]);
+  CHECK(bm["commands_sent"] == bm["sync"]["commands_gated"]);
+  CHECK(bm["sync"]["commands_refused"].get<uint64_t>() > 0);
+  CHECK(bm["sync"]["motions_completed"].get<uint64_t>() >= 3);
+  CHECK(bm["sync"]["blocking_timeouts"] == 0);
+  CHECK(bm["sync"]["arrival_error_ms_p95"].get<double>() <
+        60.0);  // the figure: tele-sync-experiment
+  CHECK(bm["sync"]["mis_operations"] == 0);
+  // Streaming, the slave takes commands while the arm moves.
+  CHECK(slave["off"]["commands_while_moving"].get<uint64_t>() > 100);
 }
 
 TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing crashes") {

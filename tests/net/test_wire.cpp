@@ -168,6 +168,66 @@ constexpr size_t kCsQuality = kHeaderSize + 40;
 constexpr size_t kCsFollow = kHeaderSize + 41;
 constexpr size_t kCsReserved = kHeaderSize + 42;
 
+MotionReportMsg sampleMotionReport() {
+  MotionReportMsg r;
+  r.event = MotionEvent::kCompleted;
+  r.motion_id = 0x11223344u;
+  r.command_seq = 0xFFFFFFF0u;
+  r.replans = 3;
+  r.command_sent_ns = -5'000'000'001;
+  r.command_received_ns = 0x0102030405060708LL;
+  r.motion_start_ns = 1'700'000'000'000'000'001;
+  r.segment_start_ns = 1'700'000'000'500'000'002;
+  r.event_ns = 1'700'000'001'250'000'003;
+  r.X_start.p = Vec3(0.4, -0.1, 0.2);
+  r.X_start.q = Quat(Eigen::AngleAxisd(0.3, Vec3(1, 2, 3).normalized()));
+  r.X_final.p = Vec3(-0.25, 0.5, 0.125);
+  r.X_final.q = Quat(Eigen::AngleAxisd(-2.5, Vec3(0, 1, -1).normalized()));
+  r.p_segment_start = Vec3(0.1, 0.2, -0.3);
+  r.L_mm = 123.456;
+  return r;
+}
+
+ArmStateMsg sampleArmState() {
+  ArmStateMsg a;
+  a.sampled_ns = -987'654'321'012LL;
+  a.X_base_hand.p = Vec3(0.3, 0.05, -0.45);
+  a.X_base_hand.q = Quat(Eigen::AngleAxisd(1.25, Vec3(3, -1, 2).normalized()));
+  a.q << 0.1, -1.5, 2.75, -3.125, 12.5, -0.0625;
+  a.motion_id = 0xDEADBEEFu;
+  a.moving = true;
+  return a;
+}
+
+// Offset of each kMotionReport field in the datagram.
+constexpr size_t kMrEvent = kHeaderSize + 0;
+constexpr size_t kMrReserved1 = kHeaderSize + 1;
+constexpr size_t kMrMotionId = kHeaderSize + 4;
+constexpr size_t kMrCommandSeq = kHeaderSize + 8;
+constexpr size_t kMrReplans = kHeaderSize + 12;
+constexpr size_t kMrReserved2 = kHeaderSize + 16;
+constexpr size_t kMrSentNs = kHeaderSize + 20;
+constexpr size_t kMrReceivedNs = kHeaderSize + 28;
+constexpr size_t kMrMotionStartNs = kHeaderSize + 36;
+constexpr size_t kMrSegmentStartNs = kHeaderSize + 44;
+constexpr size_t kMrEventNs = kHeaderSize + 52;
+constexpr size_t kMrStart = kHeaderSize + 60;  // pose: p (24 bytes) then q (w, x, y, z)
+constexpr size_t kMrFinal = kHeaderSize + 116;
+constexpr size_t kMrSegmentP = kHeaderSize + 172;
+constexpr size_t kMrLmm = kHeaderSize + 196;
+
+// Offset of each kArmState field in the datagram.
+constexpr size_t kAsSampledNs = kHeaderSize + 0;
+constexpr size_t kAsPose = kHeaderSize + 8;
+constexpr size_t kAsJoints = kHeaderSize + 64;
+constexpr size_t kAsMotionId = kHeaderSize + 112;
+constexpr size_t kAsMoving = kHeaderSize + 116;
+constexpr size_t kAsReserved = kHeaderSize + 117;
+
+// Offset of the command's flags word in the datagram.
+constexpr size_t kCmdButtons = kHeaderSize + 56;
+constexpr size_t kCmdFlags = kHeaderSize + 60;
+
 void putU16(std::vector<uint8_t>& b, size_t at, uint16_t v) {
   b[at] = static_cast<uint8_t>(v);
   b[at + 1] = static_cast<uint8_t>(v >> 8);
@@ -196,10 +256,28 @@ uint32_t getU32(const std::vector<uint8_t>& b, size_t at) {
   return v;
 }
 
-double getF64(const std::vector<uint8_t>& b, size_t at) {
+uint64_t getU64(const std::vector<uint8_t>& b, size_t at) {
   uint64_t u = 0;
   for (size_t i = 0; i < 8; ++i) u |= static_cast<uint64_t>(b[at + i]) << (8 * i);
-  return std::bit_cast<double>(u);
+  return u;
+}
+
+double getF64(const std::vector<uint8_t>& b, size_t at) {
+  return std::bit_cast<double>(getU64(b, at));
+}
+
+// The pose written at `at`: position then quaternion w, x, y, z.
+void checkPoseAt(const std::vector<uint8_t>& b, size_t at, const Pose& X) {
+  for (int i = 0; i < 3; ++i) CHECK(getF64(b, at + 8 * static_cast<size_t>(i)) == X.p[i]);
+  CHECK(getF64(b, at + 24) == X.q.w());
+  CHECK(getF64(b, at + 32) == X.q.x());
+  CHECK(getF64(b, at + 40) == X.q.y());
+  CHECK(getF64(b, at + 48) == X.q.z());
+}
+
+void checkSamePose(const Pose& a, const Pose& b) {
+  CHECK(a.p == b.p);
+  CHECK(a.q.coeffs() == b.q.coeffs());
 }
 
 }  // namespace
@@ -214,6 +292,8 @@ TEST_CASE("every message type round-trips exactly") {
       sampleVideo(),
       zoomControl(-3),
       sampleCameraState(),
+      sampleMotionReport(),
+      sampleArmState(),
   };
   for (const auto& p : payloads) {
     const auto b = encoded(p, 0xFFFFFFFEu, -7);
@@ -232,6 +312,7 @@ TEST_CASE("every message type round-trips exactly") {
   CHECK(c.X_base_hand.p == sampleCommand().X_base_hand.p);
   CHECK(c.X_base_hand.q.coeffs() == sampleCommand().X_base_hand.q.coeffs());
   CHECK(c.buttons == (kButtonClutch | kButtonGripper));
+  CHECK(c.flags == 0);
   REQUIRE(decode(encoded(sampleFt()), m) == DecodeError::kOk);
   const auto& f = std::get<FtSampleMsg>(m.payload);
   CHECK(f.sample_index == sampleFt().sample_index);
@@ -446,14 +527,24 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
     b[5] = 200;
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
-    b[5] = static_cast<uint8_t>(MsgType::kMotionReport);  // reserved for a later version
-    CHECK(decodeBytes(b) == DecodeError::kUnsupportedType);
-    CHECK(payloadSize(MsgType::kMotionReport) == 0);
-    // Camera messages are carried: a command's bytes labelled as one fail on size, not type.
-    b[5] = static_cast<uint8_t>(MsgType::kCameraControl);
-    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
-    b[5] = static_cast<uint8_t>(MsgType::kCameraState);
-    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    // The gaps between the defined ranges and the first byte past them are unknown.
+    for (const int t : {6, 15, 21}) {
+      CAPTURE(t);
+      b[5] = static_cast<uint8_t>(t);
+      CHECK(decodeBytes(b) == DecodeError::kUnknownType);
+    }
+    // Version 1 carries every type it defines; none is kUnsupportedType any more.
+    for (const int t : {1, 2, 3, 4, 5, 16, 17, 18, 19, 20}) {
+      CAPTURE(t);
+      CHECK(payloadSize(static_cast<MsgType>(t)) > 0);
+    }
+    // A command's bytes labelled as a camera or synchronisation message fail on size, not type.
+    for (const MsgType t : {MsgType::kCameraControl, MsgType::kCameraState, MsgType::kMotionReport,
+                            MsgType::kArmState}) {
+      CAPTURE(static_cast<int>(t));
+      b[5] = static_cast<uint8_t>(t);
+      CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    }
   }
   SUBCASE("flags and reserved bits") {
     auto b = good;
@@ -800,16 +891,361 @@ TEST_CASE("malformed camera states are rejected with their reasons") {
   }
 }
 
+TEST_CASE("a command carries its flags: kCommandReportResult round-trips, other bits are refused") {
+  // A command written the way the engines write one, without flags, reports only motions.
+  const CommandMsg plain{sampleCommand().X_base_hand, kButtonClutch};
+  CHECK(plain.flags == 0);
+  const auto pb = encoded(plain);
+  CHECK(getU32(pb, kCmdFlags) == 0);
+  Message m;
+  REQUIRE(decode(pb, m) == DecodeError::kOk);
+  CHECK(std::get<CommandMsg>(m.payload).flags == 0);
+
+  CommandMsg c = sampleCommand();
+  c.flags = kCommandReportResult;
+  const auto b = encoded(c);
+  REQUIRE(b.size() == kHeaderSize + 64);
+  CHECK(getU32(b, kCmdButtons) == (kButtonClutch | kButtonGripper));
+  CHECK(getU32(b, kCmdFlags) == 1);
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  const auto& d = std::get<CommandMsg>(m.payload);
+  CHECK(d.flags == kCommandReportResult);
+  CHECK(d.buttons == c.buttons);
+  checkSamePose(d.X_base_hand, c.X_base_hand);
+
+  // Every undefined bit is refused, alone or beside the defined one.
+  for (uint32_t bit = 1; bit < 32; ++bit) {
+    CAPTURE(bit);
+    c.flags = 1u << bit;
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kBadFlags);
+    c.flags = kCommandReportResult | (1u << bit);
+    CHECK(decodeBytes(encoded(c)) == DecodeError::kBadFlags);
+  }
+  c.flags = 0xFFFFFFFFu;
+  CHECK(decodeBytes(encoded(c)) == DecodeError::kBadFlags);
+}
+
+TEST_CASE("motion reports round-trip every field with the documented layout") {
+  CHECK(typeOf(sampleMotionReport()) == MsgType::kMotionReport);
+  CHECK(payloadSize(MsgType::kMotionReport) == kMotionReportSize);
+  CHECK(kMotionReportSize == 204);
+
+  const MotionReportMsg r = sampleMotionReport();
+  const auto b = encoded(r, 31, -31);
+  REQUIRE(b.size() == kHeaderSize + kMotionReportSize);
+  CHECK(b[5] == 19);
+  CHECK(getU16(b, 12) == kMotionReportSize);
+  CHECK(b[kMrEvent] == 2);
+  CHECK(std::all_of(b.begin() + kMrReserved1, b.begin() + kMrReserved1 + 3,
+                    [](uint8_t x) { return x == 0; }));
+  CHECK(getU32(b, kMrMotionId) == r.motion_id);
+  CHECK(getU32(b, kMrCommandSeq) == r.command_seq);
+  CHECK(getU32(b, kMrReplans) == r.replans);
+  CHECK(std::all_of(b.begin() + kMrReserved2, b.begin() + kMrReserved2 + 4,
+                    [](uint8_t x) { return x == 0; }));
+  CHECK(static_cast<int64_t>(getU64(b, kMrSentNs)) == r.command_sent_ns);
+  CHECK(static_cast<int64_t>(getU64(b, kMrReceivedNs)) == r.command_received_ns);
+  CHECK(static_cast<int64_t>(getU64(b, kMrMotionStartNs)) == r.motion_start_ns);
+  CHECK(static_cast<int64_t>(getU64(b, kMrSegmentStartNs)) == r.segment_start_ns);
+  CHECK(static_cast<int64_t>(getU64(b, kMrEventNs)) == r.event_ns);
+  checkPoseAt(b, kMrStart, r.X_start);
+  checkPoseAt(b, kMrFinal, r.X_final);
+  for (size_t i = 0; i < 3; ++i) {
+    CHECK(getF64(b, kMrSegmentP + 8 * i) == r.p_segment_start[static_cast<int>(i)]);
+  }
+  CHECK(getF64(b, kMrLmm) == r.L_mm);
+  CHECK(kMrLmm + 8 == b.size());
+
+  Message m;
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  CHECK(m.header.type == MsgType::kMotionReport);
+  CHECK(m.header.seq == 31);
+  CHECK(m.header.sender_ns == -31);
+  REQUIRE(std::holds_alternative<MotionReportMsg>(m.payload));
+  const auto& d = std::get<MotionReportMsg>(m.payload);
+  CHECK(d.event == r.event);
+  CHECK(d.motion_id == r.motion_id);
+  CHECK(d.command_seq == r.command_seq);
+  CHECK(d.replans == r.replans);
+  CHECK(d.command_sent_ns == r.command_sent_ns);
+  CHECK(d.command_received_ns == r.command_received_ns);
+  CHECK(d.motion_start_ns == r.motion_start_ns);
+  CHECK(d.segment_start_ns == r.segment_start_ns);
+  CHECK(d.event_ns == r.event_ns);
+  checkSamePose(d.X_start, r.X_start);
+  checkSamePose(d.X_final, r.X_final);
+  CHECK(d.p_segment_start == r.p_segment_start);
+  CHECK(d.L_mm == r.L_mm);
+
+  SUBCASE("every event") {
+    for (const MotionEvent e :
+         {MotionEvent::kStarted, MotionEvent::kCompleted, MotionEvent::kStopped,
+          MotionEvent::kUnchanged, MotionEvent::kRefused}) {
+      CAPTURE(static_cast<int>(e));
+      MotionReportMsg x = r;
+      x.event = e;
+      REQUIRE(decode(encoded(x), m) == DecodeError::kOk);
+      CHECK(std::get<MotionReportMsg>(m.payload).event == e);
+    }
+  }
+  SUBCASE("range limits are inclusive") {
+    MotionReportMsg x = r;
+    x.L_mm = 0.0;
+    x.X_start.p = Vec3(kMaxCommandRange_m, 0, 0);
+    x.X_final.p = Vec3(0, -kMaxCommandRange_m, 0);
+    x.p_segment_start = Vec3(0, 0, kMaxCommandRange_m);
+    CHECK(decodeBytes(encoded(x)) == DecodeError::kOk);
+    x.L_mm = kMaxMotionDistance_mm;
+    CHECK(decodeBytes(encoded(x)) == DecodeError::kOk);
+    CHECK(kMaxMotionDistance_mm == 1e4);
+  }
+}
+
+TEST_CASE("malformed motion reports are rejected with their reasons") {
+  const auto good = encoded(sampleMotionReport());
+  REQUIRE(decodeBytes(good) == DecodeError::kOk);
+  SUBCASE("wrong payload size") {
+    auto b = good;
+    b.pop_back();
+    putU16(b, 12, static_cast<uint16_t>(kMotionReportSize - 1));
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = encoded(sampleArmState());  // an arm state's 120 bytes labelled as a report
+    b[5] = static_cast<uint8_t>(MsgType::kMotionReport);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = good;
+    b.pop_back();  // length field left at 204
+    CHECK(decodeBytes(b) == DecodeError::kLengthMismatch);
+  }
+  SUBCASE("unknown event") {
+    for (const int e : {0, 6, 19, 255}) {
+      CAPTURE(e);
+      auto b = good;
+      b[kMrEvent] = static_cast<uint8_t>(e);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+  }
+  SUBCASE("nonzero reserved bytes") {
+    for (const size_t at : {kMrReserved1, kMrReserved1 + 1, kMrReserved1 + 2, kMrReserved2,
+                            kMrReserved2 + 1, kMrReserved2 + 2, kMrReserved2 + 3}) {
+      CAPTURE(at);
+      auto b = good;
+      b[at] = 0x01;
+      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    }
+  }
+  SUBCASE("non-finite numbers in any float64 field") {
+    // The poses, the segment's start position and L: 18 float64 from kMrStart to the end.
+    for (size_t at = kMrStart; at < good.size(); at += 8) {
+      CAPTURE(at);
+      for (const double bad :
+           {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+            -std::numeric_limits<double>::infinity()}) {
+        auto b = good;
+        putF64(b, at, bad);
+        CHECK(decodeBytes(b) == DecodeError::kNonFinite);
+      }
+    }
+  }
+  SUBCASE("orientation not a unit quaternion") {
+    MotionReportMsg r = sampleMotionReport();
+    r.X_start.q = Quat(2, 0, 0, 0);
+    CHECK(decodeBytes(encoded(r)) == DecodeError::kBadQuaternion);
+    r = sampleMotionReport();
+    r.X_final.q = Quat(0, 0, 0, 0);
+    CHECK(decodeBytes(encoded(r)) == DecodeError::kBadQuaternion);
+    // The same tolerance as a command's target.
+    for (const double w : {1.0009, 0.9991, 1.0011, 0.9989}) {
+      CAPTURE(w);
+      CommandMsg c = sampleCommand();
+      c.X_base_hand.q = Quat(w, 0, 0, 0);
+      r = sampleMotionReport();
+      r.X_final.q = Quat(w, 0, 0, 0);
+      CHECK(decodeBytes(encoded(r)) == decodeBytes(encoded(c)));
+    }
+  }
+  SUBCASE("values out of range") {
+    const double beyond = std::nextafter(kMaxCommandRange_m, 10.0);
+    MotionReportMsg r = sampleMotionReport();
+    r.X_start.p = Vec3(beyond, 0, 0);
+    CHECK(decodeBytes(encoded(r)) == DecodeError::kOutOfRange);
+    r = sampleMotionReport();
+    r.X_final.p = Vec3(0, 0, -beyond);
+    CHECK(decodeBytes(encoded(r)) == DecodeError::kOutOfRange);
+    r = sampleMotionReport();
+    r.p_segment_start = Vec3(4, 4, 0);
+    CHECK(decodeBytes(encoded(r)) == DecodeError::kOutOfRange);
+    for (const double L : {-1e-9, -1.0, std::nextafter(kMaxMotionDistance_mm, 2e4), 1e300}) {
+      CAPTURE(L);
+      r = sampleMotionReport();
+      r.L_mm = L;
+      CHECK(decodeBytes(encoded(r)) == DecodeError::kOutOfRange);
+    }
+  }
+}
+
+TEST_CASE("arm states round-trip every field with the documented layout") {
+  CHECK(typeOf(sampleArmState()) == MsgType::kArmState);
+  CHECK(payloadSize(MsgType::kArmState) == kArmStateSize);
+  CHECK(kArmStateSize == 120);
+
+  const ArmStateMsg a = sampleArmState();
+  const auto b = encoded(a, 41, 42);
+  REQUIRE(b.size() == kHeaderSize + kArmStateSize);
+  CHECK(b[5] == 20);
+  CHECK(getU16(b, 12) == kArmStateSize);
+  CHECK(static_cast<int64_t>(getU64(b, kAsSampledNs)) == a.sampled_ns);
+  checkPoseAt(b, kAsPose, a.X_base_hand);
+  for (size_t i = 0; i < kArmJoints; ++i) {
+    CHECK(getF64(b, kAsJoints + 8 * i) == a.q[static_cast<int>(i)]);
+  }
+  CHECK(getU32(b, kAsMotionId) == a.motion_id);
+  CHECK(b[kAsMoving] == 1);
+  CHECK(std::all_of(b.begin() + kAsReserved, b.end(), [](uint8_t x) { return x == 0; }));
+  CHECK(kAsReserved + 3 == b.size());
+
+  Message m;
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  CHECK(m.header.type == MsgType::kArmState);
+  CHECK(m.header.seq == 41);
+  CHECK(m.header.sender_ns == 42);
+  REQUIRE(std::holds_alternative<ArmStateMsg>(m.payload));
+  const auto& d = std::get<ArmStateMsg>(m.payload);
+  CHECK(d.sampled_ns == a.sampled_ns);
+  checkSamePose(d.X_base_hand, a.X_base_hand);
+  CHECK(d.q == a.q);
+  CHECK(d.motion_id == a.motion_id);
+  CHECK(d.moving);
+
+  SUBCASE("at rest, and the range limits are inclusive") {
+    ArmStateMsg x = a;
+    x.moving = false;
+    x.X_base_hand.p = Vec3(0, kMaxCommandRange_m, 0);
+    x.q.setConstant(-kMaxJointAngle_rad);
+    x.q[3] = kMaxJointAngle_rad;
+    const auto xb = encoded(x);
+    CHECK(xb[kAsMoving] == 0);
+    REQUIRE(decode(xb, m) == DecodeError::kOk);
+    CHECK_FALSE(std::get<ArmStateMsg>(m.payload).moving);
+    CHECK(std::get<ArmStateMsg>(m.payload).q == x.q);
+    CHECK(kMaxJointAngle_rad == 4 * std::numbers::pi);
+  }
+}
+
+TEST_CASE("malformed arm states are rejected with their reasons") {
+  const auto good = encoded(sampleArmState());
+  REQUIRE(decodeBytes(good) == DecodeError::kOk);
+  SUBCASE("wrong payload size") {
+    auto b = good;
+    b.push_back(0);
+    putU16(b, 12, static_cast<uint16_t>(kArmStateSize + 1));
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = encoded(sampleMotionReport());  // a report's 204 bytes labelled as an arm state
+    b[5] = static_cast<uint8_t>(MsgType::kArmState);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = good;
+    b.push_back(0);  // length field left at 120
+    CHECK(decodeBytes(b) == DecodeError::kLengthMismatch);
+  }
+  SUBCASE("nonzero reserved bytes") {
+    for (size_t i = 0; i < 3; ++i) {
+      auto b = good;
+      b[kAsReserved + i] = 0x40;
+      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    }
+  }
+  SUBCASE("moving not 0 or 1") {
+    for (const int v : {2, 0x80, 255}) {
+      auto b = good;
+      b[kAsMoving] = static_cast<uint8_t>(v);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+  }
+  SUBCASE("non-finite numbers in any float64 field") {
+    // The pose and the joint angles: 13 float64 from kAsPose to the motion id.
+    for (size_t at = kAsPose; at < kAsMotionId; at += 8) {
+      CAPTURE(at);
+      for (const double bad :
+           {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+            -std::numeric_limits<double>::infinity()}) {
+        auto b = good;
+        putF64(b, at, bad);
+        CHECK(decodeBytes(b) == DecodeError::kNonFinite);
+      }
+    }
+  }
+  SUBCASE("orientation not a unit quaternion") {
+    ArmStateMsg a = sampleArmState();
+    a.X_base_hand.q = Quat(0.5, 0.5, 0.5, 0.0);
+    CHECK(decodeBytes(encoded(a)) == DecodeError::kBadQuaternion);
+    a.X_base_hand.q = Quat(0, 0, 0, 0);
+    CHECK(decodeBytes(encoded(a)) == DecodeError::kBadQuaternion);
+  }
+  SUBCASE("values out of range") {
+    ArmStateMsg a = sampleArmState();
+    a.X_base_hand.p = Vec3(-std::nextafter(kMaxCommandRange_m, 10.0), 0, 0);
+    CHECK(decodeBytes(encoded(a)) == DecodeError::kOutOfRange);
+    for (int i = 0; i < kArmJoints; ++i) {
+      CAPTURE(i);
+      for (const double v : {std::nextafter(kMaxJointAngle_rad, 20.0),
+                             -std::nextafter(kMaxJointAngle_rad, 20.0), 1e6}) {
+        a = sampleArmState();
+        a.q[i] = v;
+        CHECK(decodeBytes(encoded(a)) == DecodeError::kOutOfRange);
+      }
+    }
+  }
+}
+
+TEST_CASE("every truncation of every message type is rejected") {
+  CommandMsg reporting = sampleCommand();
+  reporting.flags = kCommandReportResult;
+  const std::vector<Payload> payloads = {
+      sampleCommand(),     reporting,
+      sampleFt(),          HeartbeatMsg{Role::kSlave, 99, Pose{}},
+      ClockPingMsg{5, 6},  ClockPongMsg{5, 6, 7, 8},
+      sampleVideo(),       zoomControl(-3),
+      sampleCameraState(), sampleMotionReport(),
+      sampleArmState(),
+  };
+  for (const auto& p : payloads) {
+    const auto full = encoded(p);
+    const MsgType type = typeOf(p);
+    CAPTURE(static_cast<int>(type));
+    for (size_t n = 0; n < full.size(); ++n) {
+      CAPTURE(n);
+      // An exact-size copy, so that AddressSanitizer catches a read past its end.
+      std::unique_ptr<uint8_t[]> exact(new uint8_t[n + 1]);
+      std::copy(full.begin(), full.begin() + static_cast<std::ptrdiff_t>(n), exact.get());
+      Message m;
+      const DecodeError e = decode(std::span<const uint8_t>(exact.get(), n), m);
+      CHECK(e == (n < kHeaderSize ? DecodeError::kTruncated : DecodeError::kLengthMismatch));
+      // With the length field made to agree, the payload is too short for its type (a video
+      // fragment's fixed part only: its data may be any length).
+      const size_t fixed_end = kHeaderSize + payloadSize(type);
+      if (n >= kHeaderSize && n < fixed_end) {
+        const auto len = static_cast<uint16_t>(n - kHeaderSize);
+        exact[12] = static_cast<uint8_t>(len);
+        exact[13] = static_cast<uint8_t>(len >> 8);
+        CHECK(decode(std::span<const uint8_t>(exact.get(), n), m) == DecodeError::kBadPayloadSize);
+      }
+    }
+  }
+}
+
 TEST_CASE("random and mutated input never reads out of bounds and is always classified") {
   std::mt19937_64 rng(1234);
-  const std::vector<std::vector<uint8_t>> seeds = {encoded(sampleCommand()),
-                                                   encoded(sampleFt()),
-                                                   encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
-                                                   encoded(ClockPongMsg{1, 2, 3, 4}),
-                                                   encoded(sampleVideo()),
-                                                   encoded(zoomControl(5)),
-                                                   encoded(setPanTiltControl(0.5, -0.25)),
-                                                   encoded(sampleCameraState())};
+  const std::vector<std::vector<uint8_t>> seeds = {
+      encoded(sampleCommand()),
+      encoded(sampleFt()),
+      encoded(HeartbeatMsg{Role::kSlave, 1, Pose{}}),
+      encoded(ClockPongMsg{1, 2, 3, 4}),
+      encoded(sampleVideo()),
+      encoded(zoomControl(5)),
+      encoded(setPanTiltControl(0.5, -0.25)),
+      encoded(sampleCameraState()),
+      encoded(sampleMotionReport()),
+      encoded(sampleArmState()),
+      encoded(CommandMsg{Pose{}, 0, kCommandReportResult})};
   RejectCounters counts;
   for (int i = 0; i < 200000; ++i) {
     std::vector<uint8_t> b = seeds[static_cast<size_t>(i) % seeds.size()];

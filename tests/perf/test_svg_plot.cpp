@@ -87,6 +87,35 @@ TEST_CASE("renderSvg: one polyline per drawn series, one circle per finite point
   CHECK(svg.find("@import") == std::string::npos);
 }
 
+TEST_CASE("renderSvg: a markers_only series is a scatter, a line_only one has no circles") {
+  Plot plot;
+  plot.title = "motion time";
+  plot.series.push_back(
+      {"samples", "#2166ac", false, {{2, 0.5}, {30, 1.1}, {NAN, 1}, {60, 1.8}}, true, false});
+  plot.series.push_back({"fit", "#b2182b", false, {{2, 0.5}, {60, 1.8}}, false, true});
+  plot.series.push_back({"paper", "#444", true, {{2, 0.5}, {60, 1.8}}, false, true});
+  const std::string svg = renderSvg(plot);
+  const auto x = checkXml(svg);
+  INFO(x.error);
+  REQUIRE(x.ok);
+  // Circles for the scatter's finite points only; lines for the other two only.
+  CHECK(x.count("circle") == 3);
+  CHECK(x.count("polyline") == 2);
+  // The scatter's legend entry is one round dot (a zero-length line), the lines' are strokes.
+  CHECK(svg.find("stroke-linecap=\"round\"") != std::string::npos);
+  CHECK(svg.find(">samples</text>") != std::string::npos);
+  CHECK(svg.find(">paper</text>") != std::string::npos);
+
+  // Without the flags the same series draw exactly as before: a polyline and circles each.
+  Plot plain = plot;
+  for (auto& s : plain.series) s.markers_only = s.line_only = false;
+  const auto y = checkXml(renderSvg(plain));
+  REQUIRE(y.ok);
+  CHECK(y.count("circle") == 7);
+  CHECK(y.count("polyline") == 3);
+  CHECK(renderSvg(plain).find("stroke-linecap") == std::string::npos);
+}
+
 TEST_CASE("renderSvg without a finite point still draws axes and says so") {
   Plot plot;
   plot.title = "empty";

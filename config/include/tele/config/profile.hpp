@@ -120,6 +120,31 @@ struct SweepConfig {
   int repeats = 1;
 };
 
+// Synchronising the master's VR arm with the real one, [sync] (docs/sync.md).
+//   off:        commands stream; the VR arm shows the commanded pose at once (no synchronisation).
+//   blocking:   the paper's method: one command at a time, the next only once the real arm has
+//               reported completion; the VR arm animates over Tvr + t so that it arrives with the
+//               real one; operator input while busy is refused and counted.
+//   predictive: commands stream; the VR arm shows the predicted state of the real arm (the
+//               commanded trajectory delayed by Ttr and paced by the motion model).
+// The motion model Fro(L) = a*L + b starts from model_* (or model_file, tele-calibrate's
+// motion_model.toml) and, with online, learns from every completed motion by recursive least
+// squares.
+struct SyncConfig {
+  std::string mode = "predictive";
+  double model_a_s_per_mm = 0.022765;
+  double model_b_s = 0.457812;
+  std::string model_file;     // sets model_a_s_per_mm and model_b_s when not empty (path as given,
+                              // relative to the working directory)
+  bool online = true;         // update the model from completed motions
+  double forgetting = 1.0;    // RLS forgetting factor (1: none)
+  double deadband_mm = 1.0;   // the commanded target moves only when the hand moves this far
+  int vr_motion_frames = 20;  // the VR arm's own animation length, in render frames (Tvr)
+  double arm_state_hz = 100.0;          // slave -> master arm state reports
+  double blocking_timeout_ms = 2000.0;  // busy this long past the predicted arrival: give up
+  double misop_mm = 5.0;  // a command sent while the display is this far off is a mis-operation
+};
+
 struct MasterConfig {
   double haptic_rate_hz = 1000.0;
   std::string device = "scripted";
@@ -144,7 +169,7 @@ struct ArmConfig {
   std::string model = "sim";
   double motion_a_s_per_mm = 0.022765;
   double motion_b_s = 0.457812;
-  double motion_noise_s = 0.0;
+  double motion_noise_s = 0.005;  // sd of the per-motion duration noise (s)
   uint64_t seed = 1;
 };
 
@@ -169,6 +194,8 @@ struct OperatorConfig {
   double time_scale = 1.0;
   double tremor_m = 0.0002;
   bool repeat = true;
+  bool wait_for_arm = true;          // leave a waypoint only once the displayed arm is there
+  double arrive_tolerance_mm = 3.0;  // how close counts as there
 };
 
 struct LogConfig {
@@ -189,6 +216,7 @@ struct Profile {
   OperatorConfig op;
   LogConfig log;
   SweepConfig sweep;
+  SyncConfig sync;
 };
 
 // The CPUs a process of `side` ("master", "slave" or "link") runs on: its own list when set;

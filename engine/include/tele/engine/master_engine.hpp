@@ -3,15 +3,18 @@
 //
 // Threads (all created by start(), joined by stop()):
 //   haptic   periodic at master.haptic_rate_hz (SCHED_FIFO): reads the device, maps the stylus
-//            to a hand target and sends the command, takes the newest FT sample from the
-//            receive ring, maps it to a device force, writes it and stamps that moment;
-//            real-time safe after start (no allocation, lock, blocking call or exception).
+//            to a hand target, sends the command the sync mode's gate lets through
+//            (CommandGate), takes the newest FT sample from the receive ring, maps it to a
+//            device force, writes it and stamps that moment; real-time safe after start (no
+//            allocation, lock, blocking call or exception).
 //   net-rx   Asio on the control socket: decodes and validates every datagram, pushes FT
-//            samples (in order only) into the SPSC ring, answers clock sync, tracks the link;
-//            sends heartbeats and clock pings on timers.
+//            samples (in order only) into the SPSC ring, motion reports and arm states into the
+//            display's rings, answers clock sync, tracks the link; sends heartbeats and clock
+//            pings on timers.
 //   video-rx Asio on the video socket: reassembles frames, queues them for the decoder.
 //   decode   decodes the newest queued JPEG into a preallocated frame pool; asleep when idle.
-//   render   periodic at video.render_hz: composes the newest frame with the VR arm view.
+//   render   periodic at video.render_hz: the VR arm's displayed pose (VrSync, sync.mode), then
+//            the newest frame composed with the VR arm view; runs with video off too.
 //   rt-log   drains the haptic thread's lock-free log ring.
 // That is threading.mode = "multi". With "single", one thread (at the haptic rate) does it all
 // in arrival order: receive both sockets, servo the haptic device, decode (a time slice of
@@ -32,6 +35,8 @@
 
 #include "tele/config/profile.hpp"
 #include "tele/drivers/haptic_device.hpp"
+#include "tele/drivers/operator_view.hpp"
+#include "tele/engine/vr_sync.hpp"
 #include "tele/net/wire.hpp"
 
 namespace tele {
@@ -53,6 +58,8 @@ struct MasterStatus {
   double video_latency_ms_p50 = 0.0;  // capture to composed, window
   bool camera_valid = false;          // a camera state has arrived
   net::CameraStateMsg camera;         // the slave camera's newest state
+  VrSyncStatus sync;                  // the VR arm's synchronisation (sync.mode)
+  uint64_t commands_refused = 0;      // blocking: operator input refused while busy, since start
 };
 
 class MasterEngine {
@@ -85,6 +92,10 @@ class MasterEngine {
   // not sent. Any thread (calls may overlap each other and status()), but not concurrently with
   // start() or stop(); not for the haptic loop.
   uint32_t sendCameraControl(net::CameraControlMsg control);
+
+  // What the display shows the operator (the VR arm's hand, the busy indicator), for a simulated
+  // operator that watches it (ScriptedOperator::watch). Valid for the engine's lifetime.
+  [[nodiscard]] const OperatorView& operatorView() const;
 
  public:
   struct Impl;

@@ -2,9 +2,11 @@
 // master the moment they are sensed.
 //
 // Threads (created by start(), joined by stop()):
-//   control  periodic at slave.control_rate_hz (SCHED_FIFO): takes the newest command from the
-//            receive ring and hands it to the arm, steps the arm, samples the FTS at its rate and
-//            sends each sample at once; real-time safe after start.
+//   control  periodic at slave.control_rate_hz (SCHED_FIFO): steps the arm, takes the newest
+//            command from the receive ring and hands it to the arm, samples the FTS at its rate
+//            and sends each sample at once; reports each motion's start and end (and, for a
+//            command that asks, an outcome without motion) and the arm's state at
+//            sync.arm_state_hz; real-time safe after start.
 //   net-rx   Asio on the control and video sockets: decodes and validates every datagram,
 //            pushes commands (in order only) into the SPSC ring, answers clock pings at once,
 //            learns the master's addresses, queues camera controls, sends heartbeats carrying

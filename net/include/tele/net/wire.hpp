@@ -15,6 +15,41 @@
 //       16    8  sender timestamp: ns on the sender's monotonic clock
 //       24       payload
 //
+// Poses are a position (3 float64: x, y, z in m) then a quaternion (4 float64: w, x, y, z) that
+// must be of unit norm (within 1e-3, else kBadQuaternion); positions farther than
+// kMaxCommandRange_m from the base are rejected (kOutOfRange). float64 fields must be finite
+// (kNonFinite). Integers are unsigned unless marked int16 or int64 (two's complement);
+// timestamps are int64 ns.
+//
+// kCommand payload (64 bytes, master -> slave):
+//
+//   offset size  field
+//        0   56  hand target pose in the robot base frame
+//       56    4  buttons (tele::ButtonBits)
+//       60    4  flags (kCommandReportResult; undefined bits rejected as kBadFlags)
+//
+// kFtSample payload (104 bytes, slave -> master):
+//
+//   offset size  field
+//        0    8  sample index
+//        8    8  sensing time, int64: ns on the slave's clock
+//       16   24  force, N, sensor frame
+//       40   24  torque, N m, sensor frame
+//       64   32  orientation of the sensor in the base frame (unit quaternion)
+//       96    1  contact (0 or 1)
+//       97    7  reserved (0)
+//
+// kHeartbeat payload (64 bytes, both ways):
+//
+//   offset size  field
+//        0    1  role (Role, 1..2)
+//        1    3  reserved (0)
+//        4    4  last sequence number received
+//        8   56  hand pose (slave: current; master: current target)
+//
+// kClockPing payload (16 bytes): ping id u32, 4 reserved (0), t1 int64.
+// kClockPong payload (32 bytes): ping id u32, 4 reserved (0), t1, t2, t3 int64 (t3 >= t2).
+//
 // kVideoFragment payload (a slice of one encoded camera frame, slave -> master, on its own
 // socket; see video_fragmenter.hpp and frame_reassembly.hpp):
 //
@@ -62,6 +97,36 @@
 //       41    1  follow hand (0 or 1)
 //       42    6  reserved (0)
 //
+// kMotionReport payload (204 bytes, slave -> master, on the control socket). Times are int64 ns
+// on the slave's clock except the command's send time, which is on the master's:
+//
+//   offset size  field
+//        0    1  event (MotionEvent, 1..5)
+//        1    3  reserved (0)
+//        4    4  motion id
+//        8    4  command seq (header seq of the command the event is about)
+//       12    4  replans (commands accepted in this motion so far)
+//       16    4  reserved (0)
+//       20    8  command sent, int64: that command's header sender timestamp (master clock)
+//       28    8  command received, int64 (slave clock)
+//       36    8  motion start, int64: the motion's first command applied (slave clock)
+//       44    8  segment start, int64: the latest (re)plan applied (slave clock)
+//       52    8  event time, int64 (slave clock)
+//       60   56  hand pose when the motion started
+//      116   56  hand pose at the event
+//      172   24  hand position at the latest (re)plan, m (within kMaxCommandRange_m)
+//      196    8  L, mm: distance of the latest (re)plan (0 <= v <= kMaxMotionDistance_mm)
+//
+// kArmState payload (120 bytes, slave -> master, on the control socket):
+//
+//   offset size  field
+//        0    8  sampled, int64: ns on the slave's clock, the control tick the state is from
+//        8   56  hand pose
+//       64   48  joint angles, 6 float64, rad (|v| <= kMaxJointAngle_rad)
+//      112    4  motion id (of the current or the last motion)
+//      116    1  moving (0 or 1)
+//      117    3  reserved (0)
+//
 // Decoding is hostile-input safe: every read is bounds-checked, and each rejected datagram gets
 // one DecodeError reason, which receivers count (RejectCounters) and report in their metrics.
 //
@@ -74,6 +139,7 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <numbers>
 #include <span>
 #include <variant>
 
@@ -104,6 +170,13 @@ inline constexpr int16_t kMaxCameraZoomSteps = 100;
 inline constexpr int16_t kMaxCameraPanTiltSteps = 1000;
 // Highest frame rate a CameraStateMsg may report (frames/s).
 inline constexpr float kMaxCameraFps = 1000.0f;
+// Payload sizes of the synchronisation messages (bytes).
+inline constexpr size_t kMotionReportSize = 204;
+inline constexpr size_t kArmStateSize = 120;
+// Longest (re)plan distance a MotionReportMsg may report (mm); far beyond any arm's reach.
+inline constexpr double kMaxMotionDistance_mm = 1e4;
+// Largest |joint angle| an ArmStateMsg may report (rad): two turns either way.
+inline constexpr double kMaxJointAngle_rad = 4.0 * std::numbers::pi;
 
 enum class MsgType : uint8_t {
   kCommand = 1,         // master -> slave: hand target and buttons
@@ -114,8 +187,8 @@ enum class MsgType : uint8_t {
   kVideoFragment = 16,  // slave -> master: a slice of one encoded camera frame
   kCameraControl = 17,  // master -> slave: one camera control (zoom, pan/tilt, follow-hand)
   kCameraState = 18,    // slave -> master: what the camera is doing now
-  // Reserved for a later protocol version; rejected as kUnsupportedType by version 1.
-  kMotionReport = 19,
+  kMotionReport = 19,   // slave -> master: a motion started, completed or stopped, or a refusal
+  kArmState = 20,       // slave -> master: the arm's pose now, for the display synchronisation
 };
 
 enum class Role : uint8_t { kMaster = 1, kSlave = 2 };
@@ -126,9 +199,14 @@ struct Header {
   int64_t sender_ns = 0;
 };
 
+// CommandMsg::flags bit: the sender waits for this command's outcome: the slave reports
+// kUnchanged or kRefused too, not only motions.
+inline constexpr uint32_t kCommandReportResult = 1u << 0;
+
 struct CommandMsg {
   Pose X_base_hand;      // hand target in the robot base frame
   uint32_t buttons = 0;  // tele::ButtonBits
+  uint32_t flags = 0;    // kCommandReportResult; other bits are rejected (kBadFlags)
 };
 
 struct FtSampleMsg {
@@ -212,9 +290,48 @@ struct CameraStateMsg {
   uint32_t frames_sent = 0;      // frames sent since the camera started (wraps)
 };
 
+// What a MotionReportMsg reports about the arm's motion.
+enum class MotionEvent : uint8_t {
+  kStarted = 1,    // a motion from rest began (the command that started it)
+  kCompleted = 2,  // the arm came to rest at its target (the command whose plan completed)
+  kStopped = 3,    // the arm came to rest short of its target (held, or the path left its reach)
+  kUnchanged = 4,  // a reporting command asked for the pose the arm already had: nothing to do
+  kRefused = 5,    // a reporting command was refused (unreachable or invalid): the arm did not move
+};
+
+// One event of a commanded motion, slave -> master: the master times the real arm with it (the
+// motion-time model Fro(L)) and holds its VR arm in step. Poses are the hand in the robot base
+// frame; times marked slave clock are ns on the slave's monotonic clock.
+struct MotionReportMsg {
+  MotionEvent event = MotionEvent::kStarted;
+  uint32_t motion_id = 0;           // slave's motion counter (increments per motion from rest)
+  uint32_t command_seq = 0;         // header seq of the command the event is about
+  uint32_t replans = 0;             // commands accepted in this motion so far (>= 1 once started)
+  int64_t command_sent_ns = 0;      // that command's header sender_ns (master clock)
+  int64_t command_received_ns = 0;  // slave clock: when the slave received it
+  int64_t motion_start_ns = 0;      // slave clock: the motion's first command applied
+  int64_t segment_start_ns = 0;     // slave clock: the latest (re)plan applied
+  int64_t event_ns = 0;             // slave clock: when the event happened
+  Pose X_start;                     // hand pose when the motion started
+  Pose X_final;                     // hand pose at the event (completed: where it came to rest)
+  Vec3 p_segment_start = Vec3::Zero();  // hand position at the latest (re)plan (m)
+  double L_mm = 0.0;  // distance of the latest (re)plan: |target - p_segment_start| (mm)
+};
+
+// The arm's state at one control tick, slave -> master, sent periodically: the master draws the
+// real arm from it and measures the discrepancy between the VR arm and the real one.
+struct ArmStateMsg {
+  int64_t sampled_ns = 0;               // slave clock: the control tick the state is from
+  Pose X_base_hand;                     // hand pose
+  JointVector q = JointVector::Zero();  // joint angles (rad)
+  uint32_t motion_id = 0;               // the current motion, or the last one when at rest
+  bool moving = false;
+};
+
 // New alternatives are appended, so that the index of each existing one stays.
-using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
-                             VideoFragmentMsg, CameraControlMsg, CameraStateMsg>;
+using Payload =
+    std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
+                 VideoFragmentMsg, CameraControlMsg, CameraStateMsg, MotionReportMsg, ArmStateMsg>;
 
 struct Message {
   Header header;
@@ -257,9 +374,9 @@ MsgType typeOf(const Payload& p) noexcept;
 // type written is typeOf(p); h.type is not used. Real-time safe.
 size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcept;
 
-// Payload size of each type, 0 for types version 1 does not carry. For kVideoFragment it is the
-// fixed part (kVideoFragmentFixedSize): decode() requires payload length >= it (and, as for every
-// type, == datagram size - kHeaderSize).
+// Payload size of each type, 0 for types version 1 does not carry (none at present). For
+// kVideoFragment it is the fixed part (kVideoFragmentFixedSize): decode() requires payload length
+// >= it (and, as for every type, == datagram size - kHeaderSize).
 size_t payloadSize(MsgType t) noexcept;
 
 // Per-reason counters of rejected datagrams; one writer thread, any reader.

@@ -1,0 +1,462 @@
+#include "tele/engine/vr_sync.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "tele/core/clock.hpp"
+#include "tele/core/metrics_json.hpp"
+
+namespace tele {
+namespace {
+
+constexpr size_t kPending = 4096;   // commands waiting for their apply time (4 s at 1 kHz)
+constexpr size_t kPlanned = 8192;   // per-seq display plans, by seq modulo this
+constexpr size_t kFrames = 1024;    // shown frames kept (17 s at 60 Hz)
+constexpr size_t kReal = 2048;      // real arm samples kept (20 s at 100 Hz)
+constexpr size_t kMisop = 4096;     // new commands awaiting the real arm's pose at their time
+constexpr size_t kMotions = 20000;  // motion records kept for the metrics
+// Weight of the newest measurement in the running transfer-time estimate.
+constexpr double kEwma = 0.1;
+
+void bump(std::atomic<uint64_t>& a) noexcept {
+  a.store(a.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
+}
+
+// a is after b in sequence-number order (wraps after 2^32 commands).
+bool seqAfter(uint32_t a, uint32_t b) noexcept {
+  return static_cast<int32_t>(a - b) > 0;
+}
+
+}  // namespace
+
+VrSync::VrSync(const Profile& p, const Mailbox<net::ClockEstimate>& clock)
+    : mode_(parseSyncMode(p.sync.mode)),
+      misop_m_(p.sync.misop_mm * 1e-3),
+      vr_frames_(p.sync.vr_motion_frames),
+      frame_period_s_(1.0 / p.video.render_hz),
+      online_(p.sync.online),
+      clock_(clock),
+      rls_(MotionModelRls::fromGuess(MotionModel{p.sync.model_a_s_per_mm, p.sync.model_b_s},
+                                     p.sync.forgetting)),
+      model0_{p.sync.model_a_s_per_mm, p.sync.model_b_s},
+      pending_(kPending),
+      planned_(kPlanned),
+      frames_(kFrames),
+      real_(kReal),
+      misop_pending_(kMisop) {
+  motions_.reserve(kMotions);
+  model_box_.write(model0_);
+}
+
+MotionModel VrSync::model() const noexcept {
+  MotionModel m = model0_;
+  (void)model_box_.read(m);
+  return m;
+}
+
+// ---- haptic thread ---------------------------------------------------------------------------
+
+void VrSync::commandSent(uint32_t seq, int64_t sent_ns, const Pose& target, bool changed) noexcept {
+  if (!sent_ring_.tryPush(VrSentCommand{seq, sent_ns, target, changed})) bump(sent_overflow_);
+}
+
+// ---- receive thread --------------------------------------------------------------------------
+
+void VrSync::motionReport(const net::MotionReportMsg& r) noexcept {
+  // Any outcome releases the blocking gate at once; the rest of the report waits for the frame.
+  if (r.event != net::MotionEvent::kStarted) {
+    const uint32_t cur = outcome_seq_.load(std::memory_order_relaxed);
+    if (cur == 0 || seqAfter(r.command_seq, cur)) {
+      outcome_seq_.store(r.command_seq, std::memory_order_release);
+    }
+  }
+  if (!report_ring_.tryPush(r)) bump(report_overflow_);
+}
+
+void VrSync::armState(const net::ArmStateMsg& s) noexcept {
+  if (!state_ring_.tryPush(s)) bump(state_overflow_);
+}
+
+// ---- render stage ----------------------------------------------------------------------------
+
+bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
+  net::ClockEstimate ce;
+  const bool synced = clock_.read(ce) && ce.valid;
+  if (last_frame_ns_ != 0 && frame_ns > last_frame_ns_) {
+    frame_period_s_ += kEwma * (nsToS(frame_ns - last_frame_ns_) - frame_period_s_);
+  }
+  last_frame_ns_ = frame_ns;
+  const uint64_t rs = resync_.load(std::memory_order_relaxed);
+  if (rs != resync_seen_) {
+    resync_seen_ = rs;
+    initialized_ = false;
+    pending_size_ = 0;
+    bump(resyncs_);
+  }
+
+  VrSentCommand c;
+  while (sent_ring_.tryPop(c)) {
+    if (pending_size_ == pending_.size()) {  // the oldest never got applied: drop it
+      pending_head_ = (pending_head_ + 1) % pending_.size();
+      --pending_size_;
+      bump(sent_overflow_);
+    }
+    pending_[(pending_head_ + pending_size_++) % pending_.size()] = c;
+    if (c.changed) {
+      bump(commands_changed_);
+      if (first_command_ns_ == 0) first_command_ns_ = c.sent_ns;
+      if (misop_size_ < misop_pending_.size()) {
+        misop_pending_[(misop_head_ + misop_size_++) % misop_pending_.size()] = c.sent_ns;
+      }
+    }
+  }
+  // Without a clock estimate slave times cannot be placed on the master's clock: wait for one.
+  net::ArmStateMsg s;
+  while (state_ring_.tryPop(s)) {
+    if (synced) onArmState(s, ce.offset_ns);
+  }
+  net::MotionReportMsg r;
+  while (report_ring_.tryPop(r)) {
+    if (synced) onReport(r, ce.offset_ns);
+  }
+  checkMisops();
+  if (!initialized_) return false;
+
+  // A frame stays on screen for a frame period: the synchronised modes show their model at the
+  // middle of that interval, so the hold errs as much early as late. Commands reach the display
+  // at their apply time: at once, or (predictive) after Ttr.
+  const int64_t model_ns =
+      mode_ == SyncMode::kOff ? frame_ns : frame_ns + sToNs(0.5 * frame_period_s_);
+  const double delay_s = mode_ == SyncMode::kPredictive && synced ? ttrPredS(ce) : 0.0;
+  while (pending_size_ > 0) {
+    const VrSentCommand& next = pending_[pending_head_];
+    const int64_t apply_ns = next.sent_ns + sToNs(delay_s);
+    if (apply_ns > model_ns) break;
+    applyCommand(next, apply_ns);
+    pending_head_ = (pending_head_ + 1) % pending_.size();
+    --pending_size_;
+  }
+
+  shown = mode_ == SyncMode::kOff ? off_target_ : display_.evaluate(model_ns).X;
+  frames_[frame_next_] = Frame{frame_ns, model_ns, shown.p};
+  frame_next_ = (frame_next_ + 1) % frames_.size();
+  frame_count_ = std::min(frame_count_ + 1, frames_.size());
+  resolveArrivals(model_ns);
+  shown_box_.write(shown.p);
+  return true;
+}
+
+void VrSync::applyCommand(const VrSentCommand& c, int64_t apply_ns) noexcept {
+  Planned& pl = planned(c.seq);
+  pl = Planned{};
+  pl.seq = c.seq;
+  pl.sent_ns = c.sent_ns;
+  const MotionModel m = rls_.model();
+  switch (mode_) {
+    case SyncMode::kOff:
+      // The commanded pose at once: that is the unsynchronised display.
+      off_target_ = c.target;
+      pl.valid = c.changed;
+      pl.arrival_ns = c.sent_ns;
+      return;
+    case SyncMode::kBlocking: {
+      // From where the VR arm is to the target over Tvr + t: it arrives when the real arm does.
+      const MotionPlanner::Sample from = display_.evaluate(apply_ns);
+      pl.L_mm = (c.target.p - from.X.p).norm() * 1e3;
+      pl.Tro_s = m.timeS(pl.L_mm);
+      net::ClockEstimate ce;
+      pl.Ttr_s = clock_.read(ce) && ce.valid ? ttrPredS(ce) : 0.0;
+      pl.Tvr_s = vr_frames_ * frame_period_s_;
+      pl.t_s = regulationTime(pl.Tro_s, pl.Ttr_s, pl.Tvr_s);
+      double duration_s = pl.Tvr_s + pl.t_s;
+      if (pl.t_s < 0.0) {  // the VR arm cannot be faster than its own motion time
+        bump(vr_too_slow_);
+        duration_s = pl.Tvr_s;
+      }
+      display_.plan(c.target, apply_ns, duration_s);
+      pl.valid = true;
+      pl.arrival_ns = apply_ns + sToNs(duration_s);
+      return;
+    }
+    case SyncMode::kPredictive: {
+      // The arm controller's own rule: the same target again is no new motion.
+      if (MotionPlanner::sameTarget(c.target, display_.target())) {
+        pl.seq = 0;  // nothing planned for this command
+        return;
+      }
+      const MotionPlanner::Sample now = display_.evaluate(apply_ns);
+      pl.L_mm = (c.target.p - now.X.p).norm() * 1e3;
+      pl.Tro_s = std::max(MotionPlanner::kMinDurationS, m.timeS(pl.L_mm));
+      pl.Ttr_s = nsToS(apply_ns - c.sent_ns);
+      if (have_last_planned_) {
+        Planned& prev = planned(last_planned_seq_);
+        if (prev.seq == last_planned_seq_ && prev.arrival_ns > apply_ns) prev.superseded = true;
+      }
+      display_.plan(c.target, apply_ns, pl.Tro_s);
+      pl.valid = true;
+      pl.arrival_ns = apply_ns + sToNs(pl.Tro_s);
+      last_planned_seq_ = c.seq;
+      have_last_planned_ = true;
+      return;
+    }
+  }
+}
+
+void VrSync::onArmState(const net::ArmStateMsg& s, int64_t offset_ns) noexcept {
+  const int64_t t = s.sampled_ns - offset_ns;
+  real_[real_next_] = RealSample{t, s.X_base_hand.p};
+  real_next_ = (real_next_ + 1) % real_.size();
+  real_count_ = std::min(real_count_ + 1, real_.size());
+  if (!initialized_) {
+    // The display starts (and restarts after a re-anchor) from where the real arm is.
+    display_.reset(s.X_base_hand);
+    off_target_ = s.X_base_hand;
+    have_last_planned_ = false;
+    initialized_ = true;
+    return;
+  }
+  Vec3 shown;
+  if (shownAt(t, shown)) {
+    const double d_mm = (s.X_base_hand.p - shown).norm() * 1e3;
+    discrepancy_um_.record(static_cast<int64_t>(std::llround(d_mm * 1e3)));
+    if (d_mm > discrepancy_max_mm_.load(std::memory_order_relaxed)) {
+      discrepancy_max_mm_.store(d_mm, std::memory_order_relaxed);
+    }
+  }
+}
+
+void VrSync::onReport(const net::MotionReportMsg& r, int64_t offset_ns) noexcept {
+  // Transfer to the arm: the command's send time to the control tick that applied it.
+  const double ttr_s = nsToS(r.segment_start_ns - offset_ns - r.command_sent_ns);
+  if (r.event == net::MotionEvent::kStarted || r.event == net::MotionEvent::kCompleted) {
+    apply_ewma_s_ = apply_ewma_s_ < 0.0 ? ttr_s : apply_ewma_s_ + kEwma * (ttr_s - apply_ewma_s_);
+  }
+  switch (r.event) {
+    case net::MotionEvent::kStarted: return;
+    case net::MotionEvent::kStopped: bump(motions_stopped_); return;
+    case net::MotionEvent::kUnchanged: bump(outcomes_unchanged_); return;
+    case net::MotionEvent::kRefused: bump(outcomes_refused_); return;
+    case net::MotionEvent::kCompleted: break;
+  }
+  bump(motions_completed_);
+  const double Tro_s = nsToS(r.event_ns - r.segment_start_ns);
+  if (online_) {
+    rls_.update(r.L_mm, Tro_s);
+    model_box_.write(rls_.model());
+  }
+  const int64_t real_ns = r.event_ns - offset_ns;
+  last_arrival_ns_ = std::max(last_arrival_ns_, real_ns);
+  if (arrivals_size_ == arrivals_.size()) {  // should not happen: arrivals resolve each frame
+    std::move(arrivals_.begin() + 1, arrivals_.end(), arrivals_.begin());
+    --arrivals_size_;
+    bump(arrivals_unmatched_);
+  }
+  arrivals_[arrivals_size_++] = Arrival{r.command_seq, real_ns, r.L_mm, Tro_s, ttr_s};
+}
+
+void VrSync::resolveArrivals(int64_t model_ns) noexcept {
+  size_t kept = 0;
+  for (size_t i = 0; i < arrivals_size_; ++i) {
+    const Arrival& a = arrivals_[i];
+    const Planned& pl = planned(a.seq);
+    const bool matched = pl.seq == a.seq && pl.valid && !pl.superseded;
+    int64_t vr_ns = 0;
+    if (matched) {
+      // The VR arm is still on its way: decide at a later frame.
+      if (pl.arrival_ns > model_ns) {
+        arrivals_[kept++] = a;
+        continue;
+      }
+      if (!firstFrameAtOrAfter(pl.arrival_ns, vr_ns)) vr_ns = 0;
+    }
+    MotionRecord rec;
+    rec.seq = a.seq;
+    rec.L_mm = a.L_mm;
+    rec.Tro_s = a.Tro_s;
+    rec.Ttr_ms = a.Ttr_s * 1e3;
+    rec.matched = matched && vr_ns != 0;
+    if (matched) {
+      rec.Tro_pred_s = pl.Tro_s;
+      rec.Ttr_pred_ms = pl.Ttr_s * 1e3;
+      rec.Tvr_s = pl.Tvr_s;
+      rec.t_s = pl.t_s;
+    }
+    if (rec.matched) {
+      rec.arrival_error_ms = nsToMs(vr_ns - a.real_ns);
+      arrival_abs_us_.record(std::llabs(vr_ns - a.real_ns) / 1000);
+      arrival_sum_ms_.store(arrival_sum_ms_.load(std::memory_order_relaxed) + rec.arrival_error_ms,
+                            std::memory_order_relaxed);
+    } else {
+      bump(arrivals_unmatched_);
+    }
+    const MotionModel m = rls_.model();
+    rec.a_s_per_mm = m.a_s_per_mm;
+    rec.b_s = m.b_s;
+    if (motions_.size() < motions_.capacity()) {
+      motions_.push_back(rec);  // within the reserved capacity: no allocation
+    } else {
+      bump(motions_unrecorded_);
+    }
+  }
+  arrivals_size_ = kept;
+}
+
+void VrSync::checkMisops() noexcept {
+  if (real_count_ == 0) return;
+  const int64_t newest_real = real_[(real_next_ + real_.size() - 1) % real_.size()].t_ns;
+  while (misop_size_ > 0) {
+    const int64_t t = misop_pending_[misop_head_];
+    if (t > newest_real) return;  // the real arm's pose at t has not arrived yet
+    misop_head_ = (misop_head_ + 1) % misop_pending_.size();
+    --misop_size_;
+    Vec3 real, shown;
+    if (!realAt(t, real) || !shownAt(t, shown)) continue;
+    bump(misop_checked_);
+    if ((real - shown).norm() > misop_m_) bump(misops_);
+  }
+}
+
+bool VrSync::shownAt(int64_t t_ns, Vec3& p, int64_t* frame_ns) const noexcept {
+  for (size_t i = 1; i <= frame_count_; ++i) {
+    const Frame& f = frames_[(frame_next_ + frames_.size() - i) % frames_.size()];
+    if (f.t_ns <= t_ns) {
+      p = f.p;
+      if (frame_ns) *frame_ns = f.t_ns;
+      return true;
+    }
+  }
+  return false;
+}
+
+bool VrSync::firstFrameAtOrAfter(int64_t model_ns, int64_t& frame_ns) const noexcept {
+  bool found = false;
+  for (size_t i = 1; i <= frame_count_; ++i) {
+    const Frame& f = frames_[(frame_next_ + frames_.size() - i) % frames_.size()];
+    if (f.model_ns < model_ns) return found;
+    frame_ns = f.t_ns;
+    found = true;
+  }
+  // Every frame kept is at or after t: the first of them may not be the first one after t.
+  return found && frame_count_ < frames_.size();
+}
+
+bool VrSync::realAt(int64_t t_ns, Vec3& p) const noexcept {
+  // Between the two samples around t, linearly.
+  const RealSample* after = nullptr;
+  for (size_t i = 1; i <= real_count_; ++i) {
+    const RealSample& s = real_[(real_next_ + real_.size() - i) % real_.size()];
+    if (s.t_ns <= t_ns) {
+      if (!after || after->t_ns == s.t_ns) {
+        p = s.p;
+      } else {
+        const double w =
+            static_cast<double>(t_ns - s.t_ns) / static_cast<double>(after->t_ns - s.t_ns);
+        p = s.p + w * (after->p - s.p);
+      }
+      return true;
+    }
+    after = &s;
+  }
+  return false;
+}
+
+double VrSync::ttrPredS(const net::ClockEstimate& ce) const noexcept {
+  // Measured transfers once there are any; half the round trip until then.
+  return apply_ewma_s_ >= 0.0 ? apply_ewma_s_ : 0.5 * nsToS(ce.rtt_ns);
+}
+
+bool VrSync::look(Vec3& p_hand_base, bool& busy) const noexcept {
+  busy = busy_.load(std::memory_order_relaxed);
+  return shown_box_.read(p_hand_base);
+}
+
+// ---- reporting -------------------------------------------------------------------------------
+
+VrSyncStatus VrSync::status() {
+  VrSyncStatus s;
+  s.mode = syncModeName(mode_);
+  s.busy = busy_.load(std::memory_order_relaxed);
+  const HistogramSnapshot d = discrepancy_um_.snapshot();
+  s.discrepancy_mm_p95 = d.since(status_disc_snap_).percentile(95) / 1e3;
+  status_disc_snap_ = d;
+  const HistogramSnapshot a = arrival_abs_us_.snapshot();
+  s.arrival_error_ms_p95 = a.since(status_arr_snap_).percentile(95) / 1e3;
+  status_arr_snap_ = a;
+  s.motions_completed = motions_completed_.load(std::memory_order_relaxed);
+  s.model = model();
+  return s;
+}
+
+nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts) const {
+  const HistogramSnapshot d = discrepancy_um_.snapshot();
+  const HistogramSnapshot a = arrival_abs_us_.snapshot();
+  const MotionModel m = model();
+  nlohmann::json motions = nlohmann::json::array();
+  for (const MotionRecord& r : motions_) {
+    motions.push_back({{"seq", r.seq},
+                       {"L_mm", r.L_mm},
+                       {"Tro_pred_s", r.Tro_pred_s},
+                       {"Tro_s", r.Tro_s},
+                       {"Ttr_pred_ms", r.Ttr_pred_ms},
+                       {"Ttr_ms", r.Ttr_ms},
+                       {"Tvr_s", r.Tvr_s},
+                       {"t_s", r.t_s},
+                       {"arrival_error_ms",
+                        r.matched ? nlohmann::json(r.arrival_error_ms) : nlohmann::json(nullptr)},
+                       {"model_a_s_per_mm", r.a_s_per_mm},
+                       {"model_b_s", r.b_s}});
+  }
+  const uint64_t checked = misop_checked_.load();
+  const double task_s = first_command_ns_ != 0 && last_arrival_ns_ > first_command_ns_
+                            ? nsToS(last_arrival_ns_ - first_command_ns_)
+                            : 0.0;
+  return {
+      {"mode", syncModeName(mode_)},
+      {"discrepancy_mm_p95", d.percentile(95) / 1e3},
+      {"arrival_error_ms_p95", a.percentile(95) / 1e3},
+      {"commands_refused", commands_refused},
+      {"task_time_s", task_s},
+      {"discrepancy_mm",
+       {{"mean", d.mean() / 1e3},
+        {"p50", d.percentile(50) / 1e3},
+        {"p95", d.percentile(95) / 1e3},
+        {"max", discrepancy_max_mm_.load()},
+        {"count", d.count}}},
+      {"arrival_error_ms",
+       {{"mean_signed", a.count ? arrival_sum_ms_.load() / static_cast<double>(a.count) : 0.0},
+        {"p50_abs", a.percentile(50) / 1e3},
+        {"p95_abs", a.percentile(95) / 1e3},
+        {"max_abs", static_cast<double>(a.max) / 1e3},
+        {"count", a.count},
+        {"unmatched", arrivals_unmatched_.load()}}},
+      {"mis_operations", misops_.load()},
+      {"mis_operation_checked", checked},
+      {"mis_operation_fraction",
+       checked ? static_cast<double>(misops_.load()) / static_cast<double>(checked) : 0.0},
+      {"commands_changed", commands_changed_.load()},
+      {"motions_completed", motions_completed_.load()},
+      {"motions_stopped", motions_stopped_.load()},
+      {"outcomes_unchanged", outcomes_unchanged_.load()},
+      {"outcomes_refused", outcomes_refused_.load()},
+      {"blocking_timeouts", gate_timeouts},
+      {"vr_too_slow", vr_too_slow_.load()},
+      {"resyncs", resyncs_.load()},
+      {"Ttr_pred_ms", apply_ewma_s_ >= 0.0 ? apply_ewma_s_ * 1e3 : 0.0},
+      {"frame_period_ms", frame_period_s_ * 1e3},
+      {"model",
+       {{"a_s_per_mm", m.a_s_per_mm},
+        {"b_s", m.b_s},
+        {"initial_a_s_per_mm", model0_.a_s_per_mm},
+        {"initial_b_s", model0_.b_s},
+        {"online", online_},
+        {"updates", rls_.updates()}}},
+      {"overflow",
+       {{"commands", sent_overflow_.load()},
+        {"reports", report_overflow_.load()},
+        {"arm_states", state_overflow_.load()},
+        {"motions_unrecorded", motions_unrecorded_.load()}}},
+      {"motions", motions},
+  };
+}
+
+}  // namespace tele
