@@ -74,12 +74,17 @@ CommandGate::Decision CommandGate::onTick(const Pose& target, int64_t now_ns,
     return d;
   }
   if (moved(target, commanded_)) {
+    previous_ = commanded_;
     commanded_ = target;
     refused_ref_ = target;
     d.send = d.changed = d.gated = true;
     d.target = commanded_;
   }
   return d;
+}
+
+void CommandGate::unsent() noexcept {
+  commanded_ = previous_;
 }
 
 void CommandGate::sent(uint32_t seq, int64_t deadline_ns) noexcept {

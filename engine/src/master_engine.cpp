@@ -193,7 +193,12 @@ struct MasterEngine::Impl {
     if (d.send) {
       const int64_t sent_ns = nowNs();
       const uint32_t flags = d.gated ? net::kCommandReportResult : 0;
-      sendCommand(d.target, buttons, flags, sent_ns);
+      if (!sendCommand(d.target, buttons, flags, sent_ns)) {
+        // Not on its way (a full socket buffer): blocking tries again next tick.
+        vr.setBusy(gate.busy());
+        if (d.gated) gate.unsent();
+        return;
+      }
       vr.commandSent(command_seq, sent_ns, d.target, d.changed);
       if (d.gated) {
         // Busy until the outcome; a lost report ends it after the predicted round trip and
@@ -212,15 +217,16 @@ struct MasterEngine::Impl {
     gate_timeouts.store(gate.timeouts(), std::memory_order_relaxed);
   }
 
-  void sendCommand(const Pose& target, uint32_t buttons, uint32_t flags, int64_t sent_ns) noexcept {
+  bool sendCommand(const Pose& target, uint32_t buttons, uint32_t flags, int64_t sent_ns) noexcept {
     std::array<uint8_t, net::kMaxDatagram> buf;
     const net::Header h{net::MsgType::kCommand, ++command_seq, sent_ns};
     const size_t n = net::encode(h, net::CommandMsg{target, buttons, flags}, buf);
     if (channel->sendTo({buf.data(), n}, peer)) {
       bump(commands_sent);
-    } else if (command_fail_logged++ == 0) {
-      rtlog.warn("command send failed (seq {})", command_seq);
+      return true;
     }
+    if (command_fail_logged++ == 0) rtlog.warn("command send failed (seq {})", command_seq);
+    return false;
   }
 
   // ---- network-receive thread ----------------------------------------------------------------

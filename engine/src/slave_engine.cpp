@@ -9,6 +9,7 @@
 #include "slave_camera.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/drivers/motion_planner.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/threads/mailbox.hpp"
 #include "tele/threads/spsc_ring.hpp"
@@ -133,12 +134,16 @@ struct SlaveEngine::Impl {
         if (wants_report) sendOutcome(net::MotionEvent::kUnchanged, c, now);
         return;
       case CommandResult::kUnreachable:
-        bump(commands_unreachable);
-        if (wants_report) sendOutcome(net::MotionEvent::kRefused, c, now);
-        return;
       case CommandResult::kInvalid:
-        bump(commands_invalid);
-        if (wants_report) sendOutcome(net::MotionEvent::kRefused, c, now);
+        bump(result == CommandResult::kUnreachable ? commands_unreachable : commands_invalid);
+        // Reported when asked, and once per refused target while streaming, so that the master's
+        // display learns the arm did not go there.
+        if (wants_report || !have_refused ||
+            !MotionPlanner::sameTarget(c.cmd.X_base_hand, last_refused)) {
+          sendOutcome(net::MotionEvent::kRefused, c, now);
+        }
+        have_refused = true;
+        last_refused = c.cmd.X_base_hand;
         return;
     }
     const ArmState& st = arm.state();
@@ -367,6 +372,8 @@ struct SlaveEngine::Impl {
   // Control-thread state.
   CommandArrival newest_cmd;
   MotionTrack track;
+  bool have_refused = false;
+  Pose last_refused;         // the newest refused target
   uint32_t control_seq = 0;  // sequence of the control thread's reports and arm states
   std::atomic<uint64_t> motion_reports_sent{0};
   std::atomic<uint64_t> commands_while_moving{0};  // blocking mode keeps this at zero

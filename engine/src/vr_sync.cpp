@@ -15,6 +15,9 @@ constexpr size_t kFrames = 1024;    // shown frames kept (17 s at 60 Hz)
 constexpr size_t kReal = 2048;      // real arm samples kept (20 s at 100 Hz)
 constexpr size_t kMisop = 4096;     // new commands awaiting the real arm's pose at their time
 constexpr size_t kMotions = 20000;  // motion records kept for the metrics
+// The operation is in progress from the first new command until this long after the newest one:
+// the discrepancy is measured then, not while everything stands still after the task.
+constexpr int64_t kActiveWindowNs = 3'000'000'000;
 // Weight of the newest measurement in the running transfer-time estimate.
 constexpr double kEwma = 0.1;
 
@@ -34,6 +37,7 @@ VrSync::VrSync(const Profile& p, const Mailbox<net::ClockEstimate>& clock)
       misop_m_(p.sync.misop_mm * 1e-3),
       vr_frames_(p.sync.vr_motion_frames),
       frame_period_s_(1.0 / p.video.render_hz),
+      nominal_period_s_(1.0 / p.video.render_hz),
       online_(p.sync.online),
       clock_(clock),
       rls_(MotionModelRls::fromGuess(MotionModel{p.sync.model_a_s_per_mm, p.sync.model_b_s},
@@ -80,17 +84,24 @@ void VrSync::armState(const net::ArmStateMsg& s) noexcept {
 // ---- render stage ----------------------------------------------------------------------------
 
 bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
-  net::ClockEstimate ce;
-  const bool synced = clock_.read(ce) && ce.valid;
+  // The newest clock estimate; a read that loses the race with a write keeps the previous one.
+  net::ClockEstimate fresh;
+  if (clock_.read(fresh) && fresh.valid) ce_ = fresh;
+  const bool synced = ce_.valid;
+  const net::ClockEstimate& ce = ce_;
   if (last_frame_ns_ != 0 && frame_ns > last_frame_ns_) {
-    frame_period_s_ += kEwma * (nsToS(frame_ns - last_frame_ns_) - frame_period_s_);
+    // A stalled frame counts as two periods at most: one stall must not stretch Tvr.
+    const double dt_s = std::min(nsToS(frame_ns - last_frame_ns_), 2.0 * nominal_period_s_);
+    frame_period_s_ += kEwma * (dt_s - frame_period_s_);
   }
   last_frame_ns_ = frame_ns;
   const uint64_t rs = resync_.load(std::memory_order_relaxed);
   if (rs != resync_seen_) {
+    // The link was down: the display starts over from the real arm, with a fresh history.
     resync_seen_ = rs;
     initialized_ = false;
     pending_size_ = 0;
+    frame_count_ = 0;
     bump(resyncs_);
   }
 
@@ -105,19 +116,21 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
     if (c.changed) {
       bump(commands_changed_);
       if (first_command_ns_ == 0) first_command_ns_ = c.sent_ns;
+      last_change_ns_ = c.sent_ns;
       if (misop_size_ < misop_pending_.size()) {
         misop_pending_[(misop_head_ + misop_size_++) % misop_pending_.size()] = c.sent_ns;
+      } else {
+        bump(misop_overflow_);
       }
     }
   }
-  // Without a clock estimate slave times cannot be placed on the master's clock: wait for one.
-  net::ArmStateMsg s;
-  while (state_ring_.tryPop(s)) {
-    if (synced) onArmState(s, ce.offset_ns);
-  }
-  net::MotionReportMsg r;
-  while (report_ring_.tryPop(r)) {
-    if (synced) onReport(r, ce.offset_ns);
+  // Without a clock estimate slave times cannot be placed on the master's clock: until the first
+  // one, what arrives stays queued (and what the rings cannot hold is counted as overflow).
+  if (synced) {
+    net::ArmStateMsg s;
+    while (state_ring_.tryPop(s)) onArmState(s, ce.offset_ns);
+    net::MotionReportMsg r;
+    while (report_ring_.tryPop(r)) onReport(r, ce.offset_ns);
   }
   checkMisops();
   if (!initialized_) return false;
@@ -130,8 +143,10 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
   const double delay_s = mode_ == SyncMode::kPredictive && synced ? ttrPredS(ce) : 0.0;
   while (pending_size_ > 0) {
     const VrSentCommand& next = pending_[pending_head_];
-    const int64_t apply_ns = next.sent_ns + sToNs(delay_s);
+    // In order: a falling Ttr estimate must not apply a command before the previous one.
+    const int64_t apply_ns = std::max(next.sent_ns + sToNs(delay_s), last_apply_ns_);
     if (apply_ns > model_ns) break;
+    last_apply_ns_ = apply_ns;
     applyCommand(next, apply_ns);
     pending_head_ = (pending_head_ + 1) % pending_.size();
     --pending_size_;
@@ -154,18 +169,24 @@ void VrSync::applyCommand(const VrSentCommand& c, int64_t apply_ns) noexcept {
   const MotionModel m = rls_.model();
   switch (mode_) {
     case SyncMode::kOff:
-      // The commanded pose at once: that is the unsynchronised display.
+      // The commanded pose at once: that is the unsynchronised display. A repeat of the target
+      // stands for the command that first carried it (the slave may take the repeat instead).
       off_target_ = c.target;
-      pl.valid = c.changed;
+      if (!c.changed) {
+        pl.alias = have_last_planned_ ? last_planned_seq_ : 0;
+        return;
+      }
+      pl.valid = true;
       pl.arrival_ns = c.sent_ns;
+      last_planned_seq_ = c.seq;
+      have_last_planned_ = true;
       return;
     case SyncMode::kBlocking: {
       // From where the VR arm is to the target over Tvr + t: it arrives when the real arm does.
       const MotionPlanner::Sample from = display_.evaluate(apply_ns);
       pl.L_mm = (c.target.p - from.X.p).norm() * 1e3;
       pl.Tro_s = m.timeS(pl.L_mm);
-      net::ClockEstimate ce;
-      pl.Ttr_s = clock_.read(ce) && ce.valid ? ttrPredS(ce) : 0.0;
+      pl.Ttr_s = ce_.valid ? ttrPredS(ce_) : 0.0;
       pl.Tvr_s = vr_frames_ * frame_period_s_;
       pl.t_s = regulationTime(pl.Tro_s, pl.Ttr_s, pl.Tvr_s);
       double duration_s = pl.Tvr_s + pl.t_s;
@@ -181,7 +202,7 @@ void VrSync::applyCommand(const VrSentCommand& c, int64_t apply_ns) noexcept {
     case SyncMode::kPredictive: {
       // The arm controller's own rule: the same target again is no new motion.
       if (MotionPlanner::sameTarget(c.target, display_.target())) {
-        pl.seq = 0;  // nothing planned for this command
+        pl.alias = have_last_planned_ ? last_planned_seq_ : 0;  // the plan it repeats
         return;
       }
       const MotionPlanner::Sample now = display_.evaluate(apply_ns);
@@ -190,7 +211,10 @@ void VrSync::applyCommand(const VrSentCommand& c, int64_t apply_ns) noexcept {
       pl.Ttr_s = nsToS(apply_ns - c.sent_ns);
       if (have_last_planned_) {
         Planned& prev = planned(last_planned_seq_);
-        if (prev.seq == last_planned_seq_ && prev.arrival_ns > apply_ns) prev.superseded = true;
+        if (prev.seq == last_planned_seq_ && prev.arrival_ns > apply_ns) {
+          prev.superseded = true;
+          prev.superseded_ns = apply_ns;
+        }
       }
       display_.plan(c.target, apply_ns, pl.Tro_s);
       pl.valid = true;
@@ -215,8 +239,10 @@ void VrSync::onArmState(const net::ArmStateMsg& s, int64_t offset_ns) noexcept {
     initialized_ = true;
     return;
   }
+  const bool operating = first_command_ns_ != 0 && t <= last_change_ns_ + kActiveWindowNs;
+  // (shownAt() finds nothing until a frame has been shown since the display started.)
   Vec3 shown;
-  if (shownAt(t, shown)) {
+  if (operating && shownAt(t, shown)) {
     const double d_mm = (s.X_base_hand.p - shown).norm() * 1e3;
     discrepancy_um_.record(static_cast<int64_t>(std::llround(d_mm * 1e3)));
     if (d_mm > discrepancy_max_mm_.load(std::memory_order_relaxed)) {
@@ -229,13 +255,21 @@ void VrSync::onReport(const net::MotionReportMsg& r, int64_t offset_ns) noexcept
   // Transfer to the arm: the command's send time to the control tick that applied it.
   const double ttr_s = nsToS(r.segment_start_ns - offset_ns - r.command_sent_ns);
   if (r.event == net::MotionEvent::kStarted || r.event == net::MotionEvent::kCompleted) {
-    apply_ewma_s_ = apply_ewma_s_ < 0.0 ? ttr_s : apply_ewma_s_ + kEwma * (ttr_s - apply_ewma_s_);
+    apply_ewma_s_ = have_ttr_ ? apply_ewma_s_ + kEwma * (ttr_s - apply_ewma_s_) : ttr_s;
+    have_ttr_ = true;
   }
   switch (r.event) {
     case net::MotionEvent::kStarted: return;
-    case net::MotionEvent::kStopped: bump(motions_stopped_); return;
     case net::MotionEvent::kUnchanged: bump(outcomes_unchanged_); return;
-    case net::MotionEvent::kRefused: bump(outcomes_refused_); return;
+    case net::MotionEvent::kStopped:
+    case net::MotionEvent::kRefused:
+      // The real arm is not where the display's model took it: start again from where it is.
+      bump(r.event == net::MotionEvent::kStopped ? motions_stopped_ : outcomes_refused_);
+      if (mode_ != SyncMode::kOff) {
+        display_.reset(r.X_final);
+        have_last_planned_ = false;
+      }
+      return;
     case net::MotionEvent::kCompleted: break;
   }
   bump(motions_completed_);
@@ -258,10 +292,20 @@ void VrSync::resolveArrivals(int64_t model_ns) noexcept {
   size_t kept = 0;
   for (size_t i = 0; i < arrivals_size_; ++i) {
     const Arrival& a = arrivals_[i];
-    const Planned& pl = planned(a.seq);
-    const bool matched = pl.seq == a.seq && pl.valid && !pl.superseded;
+    const Planned* slot = &planned(a.seq);
+    // The slave completed a repeat of a target: the display planned it for the first carrier.
+    if (slot->seq == a.seq && !slot->valid && slot->alias != 0) slot = &planned(slot->alias);
+    const Planned& pl = *slot;
+    const bool planned_it = pl.valid && (pl.seq == a.seq || pl.seq == planned(a.seq).alias);
+    // Replanned by a later command before the VR arm got there: it arrived late, by at least the
+    // time of that replan.
+    const bool censored = planned_it && pl.superseded && pl.superseded_ns > a.real_ns;
+    const bool matched = planned_it && !pl.superseded;
     int64_t vr_ns = 0;
-    if (matched) {
+    if (censored) {
+      vr_ns = pl.superseded_ns;
+      bump(arrivals_censored_);
+    } else if (matched) {
       // The VR arm is still on its way: decide at a later frame.
       if (pl.arrival_ns > model_ns) {
         arrivals_[kept++] = a;
@@ -274,8 +318,8 @@ void VrSync::resolveArrivals(int64_t model_ns) noexcept {
     rec.L_mm = a.L_mm;
     rec.Tro_s = a.Tro_s;
     rec.Ttr_ms = a.Ttr_s * 1e3;
-    rec.matched = matched && vr_ns != 0;
-    if (matched) {
+    rec.matched = (matched || censored) && vr_ns != 0;
+    if (matched || censored) {
       rec.Tro_pred_s = pl.Tro_s;
       rec.Ttr_pred_ms = pl.Ttr_s * 1e3;
       rec.Tvr_s = pl.Tvr_s;
@@ -362,7 +406,7 @@ bool VrSync::realAt(int64_t t_ns, Vec3& p) const noexcept {
 
 double VrSync::ttrPredS(const net::ClockEstimate& ce) const noexcept {
   // Measured transfers once there are any; half the round trip until then.
-  return apply_ewma_s_ >= 0.0 ? apply_ewma_s_ : 0.5 * nsToS(ce.rtt_ns);
+  return have_ttr_ ? apply_ewma_s_ : 0.5 * nsToS(ce.rtt_ns);
 }
 
 bool VrSync::look(Vec3& p_hand_base, bool& busy) const noexcept {
@@ -428,7 +472,8 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
         {"p95_abs", a.percentile(95) / 1e3},
         {"max_abs", static_cast<double>(a.max) / 1e3},
         {"count", a.count},
-        {"unmatched", arrivals_unmatched_.load()}}},
+        {"unmatched", arrivals_unmatched_.load()},
+        {"censored", arrivals_censored_.load()}}},
       {"mis_operations", misops_.load()},
       {"mis_operation_checked", checked},
       {"mis_operation_fraction",
@@ -441,7 +486,7 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
       {"blocking_timeouts", gate_timeouts},
       {"vr_too_slow", vr_too_slow_.load()},
       {"resyncs", resyncs_.load()},
-      {"Ttr_pred_ms", apply_ewma_s_ >= 0.0 ? apply_ewma_s_ * 1e3 : 0.0},
+      {"Ttr_pred_ms", have_ttr_ ? apply_ewma_s_ * 1e3 : 0.0},
       {"frame_period_ms", frame_period_s_ * 1e3},
       {"model",
        {{"a_s_per_mm", m.a_s_per_mm},
@@ -454,7 +499,8 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
        {{"commands", sent_overflow_.load()},
         {"reports", report_overflow_.load()},
         {"arm_states", state_overflow_.load()},
-        {"motions_unrecorded", motions_unrecorded_.load()}}},
+        {"motions_unrecorded", motions_unrecorded_.load()},
+        {"mis_operation_checks", misop_overflow_.load()}}},
       {"motions", motions},
   };
 }

@@ -102,3 +102,14 @@ TEST_CASE("sync mode names") {
   CHECK(std::string(syncModeName(SyncMode::kBlocking)) == "blocking");
   CHECK_THROWS_AS(parseSyncMode("sometimes"), ConfigError);
 }
+
+TEST_CASE("blocking: a command that could not be sent is tried again on the next tick") {
+  CommandGate gate(SyncMode::kBlocking, kDeadband_m);
+  gate.reset(at(0));
+  REQUIRE(gate.onTick(at(5), 1, 0).send);
+  gate.unsent();
+  CHECK_FALSE(gate.busy());
+  const auto d = gate.onTick(at(5), 2, 0);
+  CHECK(d.send);
+  CHECK(d.gated);
+}

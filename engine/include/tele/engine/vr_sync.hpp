@@ -16,13 +16,17 @@
 //   predictive  a replica of the arm controller (tele::MotionPlanner, the law SimArm follows)
 //               fed with every command at its send time + Ttr and paced by the motion model.
 // The motion model Fro(L) = a*L + b is updated by recursive least squares from every completed
-// motion the slave reports (sync.online), in blocking and predictive modes.
+// motion the slave reports (sync.online), in every mode; blocking and predictive display by it.
+// A motion the real arm stopped short of, or a target it refused, restarts the display's model
+// from where the arm reports it is.
 //
 // Measurements, all on the master clock (slave times translated with the clock-sync offset):
-//   discrepancy     for each arm state the slave reports, |real hand - displayed hand| with the
-//                   display as it was shown at that instant (the newest frame at or before it);
+//   discrepancy     for each arm state the slave reports while the operator operates (from the
+//                   first new command to 3 s after the newest), |real hand - displayed hand| with
+//                   the display as it was shown at that instant (the newest frame at or before);
 //   arrival error   for each completed motion, the first frame that shows the VR arm at the
-//                   motion's target minus the moment the real arm came to rest;
+//                   motion's target minus the moment the real arm came to rest (a VR arm
+//                   replanned before it got there: the replan's time, a lower bound, "censored");
 //   mis-operation   a new command (commanded target moved) sent while the display was more than
 //                   sync.misop_mm away from the real arm;
 //   per motion      Tro predicted and measured, Ttr predicted and measured, Tvr, t, the error.
@@ -106,8 +110,10 @@ class VrSync final : public OperatorView {
   // What the display planned for a command: when the VR arm reaches its target, and the terms.
   struct Planned {
     uint32_t seq = 0;
-    bool valid = false;       // the display planned a motion for this command
-    bool superseded = false;  // a later command replanned before it arrived
+    bool valid = false;         // the display planned a motion for this command
+    bool superseded = false;    // a later command replanned before it arrived
+    int64_t superseded_ns = 0;  // when
+    uint32_t alias = 0;         // a repeat of a target: the seq of the command that planned it
     int64_t sent_ns = 0;
     int64_t arrival_ns = 0;  // model time of the VR arm's arrival
     double L_mm = 0.0;
@@ -165,6 +171,7 @@ class VrSync final : public OperatorView {
   double misop_m_;
   int vr_frames_;
   double frame_period_s_;
+  double nominal_period_s_;
   bool online_;
   const Mailbox<net::ClockEstimate>& clock_;
 
@@ -202,8 +209,12 @@ class VrSync final : public OperatorView {
   uint32_t last_planned_seq_ = 0;
   bool have_last_planned_ = false;
   int64_t last_frame_ns_ = 0;
-  double apply_ewma_s_ = -1.0;  // Ttr measured: sent to applied by the arm, running mean
+  double apply_ewma_s_ = 0.0;  // Ttr measured: sent to applied by the arm, running mean
+  bool have_ttr_ = false;
+  int64_t last_apply_ns_ = 0;
+  net::ClockEstimate ce_;  // the newest valid clock estimate
   int64_t first_command_ns_ = 0;
+  int64_t last_change_ns_ = 0;
   int64_t last_arrival_ns_ = 0;
 
   // Measurements (render stage writes, any thread reads).
@@ -216,6 +227,8 @@ class VrSync final : public OperatorView {
   std::atomic<uint64_t> outcomes_unchanged_{0};
   std::atomic<uint64_t> outcomes_refused_{0};
   std::atomic<uint64_t> arrivals_unmatched_{0};
+  std::atomic<uint64_t> arrivals_censored_{0};
+  std::atomic<uint64_t> misop_overflow_{0};
   std::atomic<uint64_t> misops_{0};
   std::atomic<uint64_t> misop_checked_{0};
   std::atomic<uint64_t> vr_too_slow_{0};
