@@ -445,6 +445,8 @@ const std::vector<KeyDef>& schema() {
         [](Profile & p) -> auto& { return p.sync.blocking_timeout_ms; }));
     k.push_back(num(
         "sync.misop_mm", 0.1, 1000, [](Profile & p) -> auto& { return p.sync.misop_mm; }));
+    k.push_back(num(
+        "sync.observer_gain", 0, 1, [](Profile & p) -> auto& { return p.sync.observer_gain; }));
 
     k.push_back(text(
         "log.level", {"trace", "debug", "info", "warn", "error", "off"},

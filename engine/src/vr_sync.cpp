@@ -38,6 +38,7 @@ VrSync::VrSync(const Profile& p, const Mailbox<net::ClockEstimate>& clock)
       vr_frames_(p.sync.vr_motion_frames),
       frame_period_s_(1.0 / p.video.render_hz),
       nominal_period_s_(1.0 / p.video.render_hz),
+      observer_gain_(p.sync.observer_gain),
       online_(p.sync.online),
       clock_(clock),
       rls_(MotionModelRls::fromGuess(MotionModel{p.sync.model_a_s_per_mm, p.sync.model_b_s},
@@ -153,7 +154,9 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
   }
 
   shown = mode_ == SyncMode::kOff ? off_target_ : display_.evaluate(model_ns).X;
-  frames_[frame_next_] = Frame{frame_ns, model_ns, shown.p};
+  const Vec3 p_model = shown.p;
+  if (mode_ == SyncMode::kPredictive) shown.p += correction_;
+  frames_[frame_next_] = Frame{frame_ns, model_ns, shown.p, p_model};
   frame_next_ = (frame_next_ + 1) % frames_.size();
   frame_count_ = std::min(frame_count_ + 1, frames_.size());
   resolveArrivals(model_ns);
@@ -236,8 +239,15 @@ void VrSync::onArmState(const net::ArmStateMsg& s, int64_t offset_ns) noexcept {
     display_.reset(s.X_base_hand);
     off_target_ = s.X_base_hand;
     have_last_planned_ = false;
+    correction_.setZero();
     initialized_ = true;
     return;
+  }
+  // Predictive: the replica's error at this past instant, measured, corrects what is shown next
+  // (an observer: the replica cannot know this motion's own timing, the real arm tells it).
+  Vec3 p_model;
+  if (mode_ == SyncMode::kPredictive && observer_gain_ > 0.0 && modelAt(t, p_model)) {
+    correction_ += observer_gain_ * ((s.X_base_hand.p - p_model) - correction_);
   }
   const bool operating = first_command_ns_ != 0 && t <= last_change_ns_ + kActiveWindowNs;
   // (shownAt() finds nothing until a frame has been shown since the display started.)
@@ -268,6 +278,7 @@ void VrSync::onReport(const net::MotionReportMsg& r, int64_t offset_ns) noexcept
       if (mode_ != SyncMode::kOff) {
         display_.reset(r.X_final);
         have_last_planned_ = false;
+        correction_.setZero();
       }
       return;
     case net::MotionEvent::kCompleted: break;
@@ -384,6 +395,23 @@ bool VrSync::firstFrameAtOrAfter(int64_t model_ns, int64_t& frame_ns) const noex
   return found && frame_count_ < frames_.size();
 }
 
+bool VrSync::modelAt(int64_t t_ns, Vec3& p) const noexcept {
+  // Between the two frames whose model instants bracket t, linearly.
+  const Frame* after = nullptr;
+  for (size_t i = 1; i <= frame_count_; ++i) {
+    const Frame& f = frames_[(frame_next_ + frames_.size() - i) % frames_.size()];
+    if (f.model_ns <= t_ns) {
+      if (!after) return false;  // t is beyond the newest frame's model: no bracket yet
+      const double w = static_cast<double>(t_ns - f.model_ns) /
+                       static_cast<double>(std::max<int64_t>(1, after->model_ns - f.model_ns));
+      p = f.p_model + w * (after->p_model - f.p_model);
+      return true;
+    }
+    after = &f;
+  }
+  return false;
+}
+
 bool VrSync::realAt(int64_t t_ns, Vec3& p) const noexcept {
   // Between the two samples around t, linearly.
   const RealSample* after = nullptr;
@@ -488,6 +516,7 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
       {"resyncs", resyncs_.load()},
       {"Ttr_pred_ms", have_ttr_ ? apply_ewma_s_ * 1e3 : 0.0},
       {"frame_period_ms", frame_period_s_ * 1e3},
+      {"observer_gain", observer_gain_},
       {"model",
        {{"a_s_per_mm", m.a_s_per_mm},
         {"b_s", m.b_s},

@@ -249,3 +249,20 @@ TEST_CASE("online model: from a and b doubled to within 5 % in 20 motions") {
   CHECK(std::abs(a / truth.a_s_per_mm - 1.0) < 0.05);
   CHECK(std::abs(b / truth.b_s - 1.0) < 0.05);
 }
+
+TEST_CASE("predictive: the observer corrects the replica for a motion's unknown timing") {
+  // The arm's per-motion duration noise (20 ms sd here) is unknown to the replica; the arm
+  // states it reports show the error, and the observer takes most of it out.
+  double p95[2] = {0, 0};
+  const double gains[2] = {0.0, 0.2};
+  for (int i = 0; i < 2; ++i) {
+    Profile p = syncProfile("predictive");
+    p.sync.observer_gain = gains[i];
+    Harness h(p, 0.02);
+    h.run(6000 * kMs, [&](int64_t t, Pose& target, bool&) { return reach(h.home, t, target); });
+    p95[i] = h.sync.metrics(0, 0)["discrepancy_mm_p95"].get<double>();
+  }
+  INFO("p95 without the observer " << p95[0] << " mm, with " << p95[1] << " mm");
+  CHECK(p95[0] > 0.5);
+  CHECK(p95[1] < 0.5 * p95[0]);
+}

@@ -143,6 +143,7 @@ struct SyncConfig {
   double arm_state_hz = 100.0;          // slave -> master arm state reports
   double blocking_timeout_ms = 2000.0;  // busy this long past the predicted arrival: give up
   double misop_mm = 5.0;  // a command sent while the display is this far off is a mis-operation
+  double observer_gain = 0.2;  // predictive: weight of each arm state's error in the correction
 };
 
 struct MasterConfig {

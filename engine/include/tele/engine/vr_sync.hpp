@@ -14,7 +14,9 @@
 //               the commanded distance L and Ttr the command transfer time: it arrives when the
 //               real arm is predicted to;
 //   predictive  a replica of the arm controller (tele::MotionPlanner, the law SimArm follows)
-//               fed with every command at its send time + Ttr and paced by the motion model.
+//               fed with every command at its send time + Ttr and paced by the motion model,
+//               corrected by the error the arm states show (sync.observer_gain per state: the
+//               replica cannot know a motion's own timing noise).
 // The motion model Fro(L) = a*L + b is updated by recursive least squares from every completed
 // motion the slave reports (sync.online), in every mode; blocking and predictive display by it.
 // A motion the real arm stopped short of, or a target it refused, restarts the display's model
@@ -123,9 +125,10 @@ class VrSync final : public OperatorView {
     double t_s = 0.0;    // blocking: regulation time
   };
   struct Frame {
-    int64_t t_ns = 0;      // when it was composed (it is on screen from then to the next frame)
-    int64_t model_ns = 0;  // the instant of the model it shows
-    Vec3 p = Vec3::Zero();
+    int64_t t_ns = 0;       // when it was composed (it is on screen from then to the next frame)
+    int64_t model_ns = 0;   // the instant of the model it shows
+    Vec3 p = Vec3::Zero();  // shown
+    Vec3 p_model = Vec3::Zero();  // the model's own, before the observer's correction
   };
   struct RealSample {
     int64_t t_ns = 0;
@@ -164,6 +167,8 @@ class VrSync final : public OperatorView {
   // false if there is none yet (or model_ns is older than the history).
   [[nodiscard]] bool firstFrameAtOrAfter(int64_t model_ns, int64_t& frame_ns) const noexcept;
   [[nodiscard]] bool realAt(int64_t t_ns, Vec3& p) const noexcept;
+  // The model's position (uncorrected) at model instant t, between the frames around it.
+  [[nodiscard]] bool modelAt(int64_t t_ns, Vec3& p) const noexcept;
   [[nodiscard]] double ttrPredS(const net::ClockEstimate& ce) const noexcept;
   Planned& planned(uint32_t seq) noexcept { return planned_[seq % planned_.size()]; }
 
@@ -172,6 +177,7 @@ class VrSync final : public OperatorView {
   int vr_frames_;
   double frame_period_s_;
   double nominal_period_s_;
+  double observer_gain_;
   bool online_;
   const Mailbox<net::ClockEstimate>& clock_;
 
@@ -204,6 +210,7 @@ class VrSync final : public OperatorView {
   std::vector<MotionRecord> motions_;  // capacity reserved; appended while there is room
   MotionPlanner display_;              // blocking animation or predictive replica
   Pose off_target_;
+  Vec3 correction_ = Vec3::Zero();  // predictive: the observer's correction of the replica
   bool initialized_ = false;
   uint64_t resync_seen_ = 0;
   uint32_t last_planned_seq_ = 0;
