@@ -3,17 +3,13 @@
 #include <numbers>
 
 #include "tele/core/error.hpp"
+#include "tele/net/wire.hpp"
 
 namespace tele {
 namespace {
 
 // An orientation change this large moves the commanded target even when the position did not.
 constexpr double kDeadbandAngle_rad = 0.5 * std::numbers::pi / 180.0;
-
-// a is at or after b in sequence-number order (wraps after 2^32 commands).
-bool seqReached(uint32_t a, uint32_t b) noexcept {
-  return static_cast<int32_t>(a - b) >= 0;
-}
 
 }  // namespace
 
@@ -49,6 +45,7 @@ bool CommandGate::moved(const Pose& a, const Pose& b) const noexcept {
 CommandGate::Decision CommandGate::onTick(const Pose& target, int64_t now_ns,
                                           uint32_t outcome_seq) noexcept {
   Decision d;
+  d.from = commanded_;
   if (mode_ != SyncMode::kBlocking) {
     if (moved(target, commanded_)) {
       commanded_ = target;
@@ -59,7 +56,7 @@ CommandGate::Decision CommandGate::onTick(const Pose& target, int64_t now_ns,
     return d;
   }
   if (busy_) {
-    if (seqReached(outcome_seq, waiting_seq_)) {
+    if (net::seqDiff(outcome_seq, waiting_seq_) >= 0) {
       busy_ = false;
     } else if (now_ns >= deadline_ns_) {
       busy_ = false;
@@ -74,7 +71,6 @@ CommandGate::Decision CommandGate::onTick(const Pose& target, int64_t now_ns,
     return d;
   }
   if (moved(target, commanded_)) {
-    previous_ = commanded_;
     commanded_ = target;
     refused_ref_ = target;
     d.send = d.changed = d.gated = true;
@@ -83,8 +79,8 @@ CommandGate::Decision CommandGate::onTick(const Pose& target, int64_t now_ns,
   return d;
 }
 
-void CommandGate::unsent() noexcept {
-  commanded_ = previous_;
+void CommandGate::unsent(const Decision& d) noexcept {
+  commanded_ = d.from;
 }
 
 void CommandGate::sent(uint32_t seq, int64_t deadline_ns) noexcept {

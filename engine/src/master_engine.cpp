@@ -25,6 +25,8 @@ namespace tele {
 
 namespace {
 
+using detail::bump;
+
 struct FtArrival {
   net::FtSampleMsg sample;
   int64_t arrival_ns = 0;  // master clock, when the receive thread took it off the socket
@@ -45,10 +47,6 @@ TeleopParams teleopParams(const Profile& p) {
 ForceMappingParams forceParams(const Profile& p, double device_max_N) {
   return ForceMappingParams{p.master.force_scale, std::min(p.master.max_force_N, device_max_N),
                             p.master.max_force_rate_N_per_s, rpyDeg(p.master.device_rpy_deg)};
-}
-
-void bump(std::atomic<uint64_t>& a) noexcept {
-  a.store(a.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
 }
 
 }  // namespace
@@ -122,7 +120,6 @@ struct MasterEngine::Impl {
         mapping.reanchor(hand);
         gate.reset(hand);
         vr.resync();
-        last_commanded = hand;
         anchored = true;
       }
     }
@@ -196,7 +193,7 @@ struct MasterEngine::Impl {
       if (!sendCommand(d.target, buttons, flags, sent_ns)) {
         // Not on its way (a full socket buffer): blocking tries again next tick.
         vr.setBusy(gate.busy());
-        if (d.gated) gate.unsent();
+        if (d.gated) gate.unsent(d);
         return;
       }
       vr.commandSent(command_seq, sent_ns, d.target, d.changed);
@@ -205,12 +202,11 @@ struct MasterEngine::Impl {
         // motion plus sync.blocking_timeout_ms.
         net::ClockEstimate ce;
         const int64_t rtt = clock.read(ce) && ce.valid ? ce.rtt_ns : 0;
-        const double L_mm = (d.target.p - last_commanded.p).norm() * 1e3;
+        const double L_mm = (d.target.p - d.from.p).norm() * 1e3;
         gate.sent(command_seq, sent_ns + rtt + sToNs(vr.model().timeS(L_mm)) +
                                    msToNs(p.sync.blocking_timeout_ms));
         bump(commands_gated);
       }
-      last_commanded = d.target;
     }
     vr.setBusy(gate.busy());
     commands_refused.store(gate.refused(), std::memory_order_relaxed);
@@ -360,7 +356,6 @@ struct MasterEngine::Impl {
   CommandGate gate;
   VrSync vr;
   Mailbox<Pose> vr_hand;  // the displayed hand pose, render stage -> compositor
-  Pose last_commanded;
   std::atomic<uint64_t> commands_gated{0};
   std::atomic<uint64_t> commands_refused{0};
   std::atomic<uint64_t> gate_timeouts{0};

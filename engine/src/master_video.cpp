@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "side_common.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
@@ -14,10 +15,6 @@
 namespace tele::detail {
 
 namespace {
-
-void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
-  a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
-}
 
 // Largest JPEG we take for the configured image: the raw RGB size plus headers covers any
 // quality (JPEG of camera images never exceeds raw), within the protocol's limit.

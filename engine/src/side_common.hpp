@@ -19,6 +19,12 @@
 
 namespace tele::detail {
 
+// Counts one event (or `by`) on a counter that one thread writes and any thread reads: no
+// read-modify-write instruction needed. Real-time safe.
+inline void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
+  a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
+}
+
 // The clock of one side: this machine's monotonic clock plus a simulated offset (zero on real
 // machines; the slave's can be set to check that clock sync corrects it). Real-time safe.
 struct SideClock {

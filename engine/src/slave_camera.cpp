@@ -8,14 +8,6 @@
 
 namespace tele::detail {
 
-namespace {
-
-void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
-  a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
-}
-
-}  // namespace
-
 SlaveCamera::SlaveCamera(const Profile& p, Camera& camera, const SideClock& clock)
     : p_(p),
       camera_(camera),

@@ -18,6 +18,8 @@ namespace tele {
 
 namespace {
 
+using detail::bump;
+
 struct CommandArrival {
   net::CommandMsg cmd;
   uint32_t seq = 0;
@@ -41,10 +43,6 @@ struct MotionTrack {
 
 // The arm came to rest this close to its target: arrived; farther: stopped short.
 constexpr double kArrivedTolerance_m = 1e-3;
-
-void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
-  a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
-}
 
 }  // namespace
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "side_common.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/metrics_json.hpp"
 
@@ -21,14 +22,7 @@ constexpr int64_t kActiveWindowNs = 3'000'000'000;
 // Weight of the newest measurement in the running transfer-time estimate.
 constexpr double kEwma = 0.1;
 
-void bump(std::atomic<uint64_t>& a) noexcept {
-  a.store(a.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
-}
-
-// a is after b in sequence-number order (wraps after 2^32 commands).
-bool seqAfter(uint32_t a, uint32_t b) noexcept {
-  return static_cast<int32_t>(a - b) > 0;
-}
+using detail::bump;
 
 }  // namespace
 
@@ -71,7 +65,7 @@ void VrSync::motionReport(const net::MotionReportMsg& r) noexcept {
   // Any outcome releases the blocking gate at once; the rest of the report waits for the frame.
   if (r.event != net::MotionEvent::kStarted) {
     const uint32_t cur = outcome_seq_.load(std::memory_order_relaxed);
-    if (cur == 0 || seqAfter(r.command_seq, cur)) {
+    if (cur == 0 || net::seqDiff(r.command_seq, cur) > 0) {
       outcome_seq_.store(r.command_seq, std::memory_order_release);
     }
   }

@@ -10,11 +10,6 @@ namespace tele::net {
 
 namespace {
 
-// Serial-number difference a - b of two frame ids (RFC 1982): negative when a is older.
-int32_t idDiff(uint32_t a, uint32_t b) noexcept {
-  return static_cast<int32_t>(a - b);
-}
-
 // The stride S (data bytes of every fragment but the last) that fragment f implies under the
 // layout VideoFragmenter produces, or -1 when f contradicts it. For a one-fragment frame the
 // stride is the frame size. The checks also bound every write: offset + size <= frame_bytes.
@@ -85,7 +80,7 @@ FrameReassembler::Result FrameReassembler::add(const VideoFragmentMsg& f,
   // Not newer than the newest completed frame: stale, unless so far behind that the sender must
   // have restarted its numbering (then it is a new frame; the history ages out by itself).
   if (have_newest_) {
-    const int32_t d = idDiff(f.frame_id, newest_completed_);
+    const int32_t d = seqDiff(f.frame_id, newest_completed_);
     if (d <= 0 && d > -static_cast<int32_t>(kFrameIdWindow)) {
       ++counters_.frames_stale;
       retire(f.frame_id, Fate::kGivenUp);
@@ -136,7 +131,7 @@ FrameReassembler::Result FrameReassembler::store(Slot& s, const VideoFragmentMsg
   retire(s.frame_id, Fate::kCompleted);
   for (Slot& o : slots_) {
     if (o.state != SlotState::kFilling) continue;
-    const int32_t d = idDiff(o.frame_id, newest_completed_);
+    const int32_t d = seqDiff(o.frame_id, newest_completed_);
     if (d < 0 && d > -static_cast<int32_t>(kFrameIdWindow)) {
       dropSlot(o, counters_.frames_superseded);
     }
@@ -159,7 +154,7 @@ FrameReassembler::Slot& FrameReassembler::openSlot(const VideoFragmentMsg& f, ui
     slot = &slots_.front();
     for (Slot& s : slots_) {
       if (s.first_ns < slot->first_ns ||
-          (s.first_ns == slot->first_ns && idDiff(s.frame_id, slot->frame_id) < 0)) {
+          (s.first_ns == slot->first_ns && seqDiff(s.frame_id, slot->frame_id) < 0)) {
         slot = &s;
       }
     }

@@ -106,8 +106,10 @@ TEST_CASE("sync mode names") {
 TEST_CASE("blocking: a command that could not be sent is tried again on the next tick") {
   CommandGate gate(SyncMode::kBlocking, kDeadband_m);
   gate.reset(at(0));
-  REQUIRE(gate.onTick(at(5), 1, 0).send);
-  gate.unsent();
+  const auto first = gate.onTick(at(5), 1, 0);
+  REQUIRE(first.send);
+  CHECK(first.from.p.isApprox(at(0).p));
+  gate.unsent(first);
   CHECK_FALSE(gate.busy());
   const auto d = gate.onTick(at(5), 2, 0);
   CHECK(d.send);

@@ -37,6 +37,7 @@ class CommandGate {
     bool changed = false;  // the commanded target moved: a new operation, not a repeat
     bool gated = false;    // blocking: the sender waits for this command's outcome
     Pose target;
+    Pose from;  // the target commanded before this one
   };
 
   CommandGate(SyncMode mode, double deadband_m) noexcept;
@@ -48,8 +49,8 @@ class CommandGate {
   Decision onTick(const Pose& operator_target, int64_t now_ns, uint32_t outcome_seq) noexcept;
   // Blocking: the gated command went out as `seq`; busy until its outcome or `deadline_ns`.
   void sent(uint32_t seq, int64_t deadline_ns) noexcept;
-  // Blocking: the gated command could not be sent; the next tick tries again.
-  void unsent() noexcept;
+  // Blocking: the gated command `d` could not be sent; the next tick tries again.
+  void unsent(const Decision& d) noexcept;
 
   [[nodiscard]] bool busy() const noexcept { return busy_; }
   [[nodiscard]] uint64_t refused() const noexcept { return refused_; }
@@ -62,7 +63,6 @@ class CommandGate {
   SyncMode mode_;
   double deadband_m_;
   Pose commanded_;
-  Pose previous_;     // before the last gated send, for unsent()
   Pose refused_ref_;  // hand pose at the last refusal (or send): the next refusal is a deadband on
   bool busy_ = false;
   uint32_t waiting_seq_ = 0;

@@ -379,6 +379,12 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
 // >= it (and, as for every type, == datagram size - kHeaderSize).
 size_t payloadSize(MsgType t) noexcept;
 
+// Serial-number difference a - b of two 32-bit sequence numbers or ids (RFC 1982): negative
+// when a is older, correct across wrap-around. Real-time safe.
+[[nodiscard]] constexpr int32_t seqDiff(uint32_t a, uint32_t b) noexcept {
+  return static_cast<int32_t>(a - b);
+}
+
 // Per-reason counters of rejected datagrams; one writer thread, any reader.
 class RejectCounters {
  public:
