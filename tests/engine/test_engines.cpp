@@ -289,8 +289,14 @@ TEST_CASE("when the slave goes silent the force fades out and the mapping re-anc
       [&] { return s.master->status().force_N > 1.0 && s.slave.status().commands_received > 100; },
       20.0));
   s.slave.stop();
-  REQUIRE(waitFor([&] { return s.master->status().force_N == 0.0; }, 5.0));
-  CHECK(s.master->status().link_state == "down");
+  // The slave's threads stop one after another (slowly under TSan), so the FT stream can go
+  // stale while other messages still keep the link up: wait for all three outcomes.
+  REQUIRE(waitFor(
+      [&] {
+        return s.master->status().force_N == 0.0 && s.master->status().link_state == "down" &&
+               s.master->metrics()["reanchors"] == 1;
+      },
+      5.0));
   s.master->stop();
   const auto m = s.master->metrics();
   CHECK(m["ft_stale_fades"] == 1);
