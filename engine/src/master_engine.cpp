@@ -588,6 +588,7 @@ MasterStatus MasterEngine::status() {
   const int64_t sensed = m.newest_sensed_master_ns.load(std::memory_order_relaxed);
   s.ft_age_ms = sensed ? nsToMs(now - sensed) : 0.0;
   s.ft_lost = m.ft_lost.load(std::memory_order_relaxed);
+  s.reanchors = m.reanchors.load(std::memory_order_relaxed);
   s.threading = m.p.threading.mode;
   if (m.video) {
     s.frames_decoded = m.video->framesDecoded();

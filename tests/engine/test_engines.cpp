@@ -293,8 +293,8 @@ TEST_CASE("when the slave goes silent the force fades out and the mapping re-anc
   // stale while other messages still keep the link up: wait for all three outcomes.
   REQUIRE(waitFor(
       [&] {
-        return s.master->status().force_N == 0.0 && s.master->status().link_state == "down" &&
-               s.master->metrics()["reanchors"] == 1;
+        const MasterStatus st = s.master->status();
+        return st.force_N == 0.0 && st.link_state == "down" && st.reanchors == 1;
       },
       5.0));
   s.master->stop();

@@ -53,6 +53,7 @@ struct MasterStatus {
   std::string link_state;             // "connecting", "up", "down"
   double ft_age_ms = 0.0;             // age of the newest FT sample (master clock)
   uint64_t ft_lost = 0;               // since start
+  uint64_t reanchors = 0;             // link losses that dropped the mapping's anchor, since start
   std::string threading;              // "single" or "multi"
   uint64_t frames_decoded = 0;        // since start
   double video_latency_ms_p50 = 0.0;  // capture to composed, window
