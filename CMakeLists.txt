@@ -3,7 +3,7 @@ project(tele VERSION 0.1.0 LANGUAGES CXX)
 
 # tele: a real-time haptic tele-manipulation engine.
 # Each top-level folder is one library target with a tele:: alias; data flows
-# core -> {threads, net, drivers} -> config -> engine -> apps.
+# core -> {threads, net, drivers} -> config -> engine -> gui -> apps.
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -62,6 +62,7 @@ add_subdirectory(drivers)
 add_subdirectory(video)
 add_subdirectory(config)
 add_subdirectory(engine)
+add_subdirectory(gui)
 add_subdirectory(apps)
 
 if(TELE_BUILD_TESTS)

@@ -1,11 +1,14 @@
 // Shared plumbing of the tele executables: the wait-for-stop loop and summary formatting.
 #pragma once
 
+#include <CLI/CLI.hpp>
 #include <cmath>
 #include <functional>
 #include <string>
+#include <vector>
 
 #include "tele/core/clock.hpp"
+#include "tele/core/error.hpp"
 #include "tele/threads/signals.hpp"
 
 namespace tele::app {
@@ -22,6 +25,53 @@ inline void runUntilStopped(StopSignals& stop, double duration_s, double period_
     if (stop.wait(std::min(period_s, left))) return;
     if (tick) tick(nsToS(nowNs() - t0));
   }
+}
+
+// The operator window's options, shared by tele-master (which opens it) and tele-demo (which
+// passes them on).
+struct WindowArgs {
+  bool gui = false;
+  bool headless = false;
+  std::string screenshot;
+  double screenshot_after_s = 3.0;
+  double fps = 60.0;
+
+  // Checks the combination against the run's duration (0: until stopped). Throws
+  // tele::ConfigError.
+  void check(double duration_s) const {
+    if (gui && headless) throw ConfigError("--gui and --headless exclude each other");
+    if (!screenshot.empty() && !gui) throw ConfigError("--screenshot needs the window (--gui)");
+    if (!screenshot.empty() && duration_s > 0 && screenshot_after_s >= duration_s) {
+      throw ConfigError("--screenshot-after " + std::to_string(screenshot_after_s) +
+                        " s is not before the end of the run (--duration " +
+                        std::to_string(duration_s) + " s)");
+    }
+  }
+  // The same options as arguments, for a child tele-master.
+  [[nodiscard]] std::vector<std::string> argv() const {
+    if (!gui) return {};
+    std::vector<std::string> a = {"--gui", "--window-fps", std::to_string(fps)};
+    if (!screenshot.empty()) {
+      a.insert(a.end(), {"--screenshot", screenshot, "--screenshot-after",
+                         std::to_string(screenshot_after_s)});
+    }
+    return a;
+  }
+};
+
+inline void addWindowOptions(CLI::App& app, WindowArgs& w) {
+  app.add_flag("--gui", w.gui,
+               "Open the operator window (GLFW + OpenGL 3.3 + Dear ImGui) on $DISPLAY; under "
+               "xvfb-run on a machine without one");
+  app.add_flag("--headless", w.headless, "No window: the offscreen render path (the default)");
+  app.add_option("--screenshot", w.screenshot, "With --gui: write a PNG of the window to FILE");
+  app.add_option("--screenshot-after", w.screenshot_after_s,
+                 "Seconds after start at which --screenshot is taken")
+      ->check(CLI::Range(0.0, 86400.0))
+      ->capture_default_str();
+  app.add_option("--window-fps", w.fps, "The window's frame rate (0: as fast as it draws)")
+      ->check(CLI::Range(0.0, 1000.0))
+      ->capture_default_str();
 }
 
 inline std::string fixed(double v, int decimals = 2) {

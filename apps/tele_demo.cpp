@@ -1,8 +1,10 @@
 // tele-demo: a whole session on one machine. Starts tele-slave, tele-link and tele-master as
 // processes on loopback with one profile, shows the master's live status, stops them cleanly
-// after --duration seconds and prints a summary from their metrics files.
+// after --duration seconds (or when the operator window, --gui, is closed) and prints a summary
+// from their metrics files.
 #include <unistd.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -61,6 +63,8 @@ int main(int argc, char** argv) {
   std::string dir = "demo-out";
   app.add_option("--metrics-dir", dir, "Where master.json, slave.json, link.json and logs go")
       ->capture_default_str();
+  tele::app::WindowArgs window;
+  tele::app::addWindowOptions(app, window);
   return tele::runMain(argc, argv, app, [&] {
     // Validate everything before any process starts.
     const tele::Profile p = args.load();
@@ -69,6 +73,12 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (args.duration_s <= 0) throw tele::ConfigError("--duration must be positive for tele-demo");
+    window.check(args.duration_s);
+    if (window.gui && !std::getenv("DISPLAY")) {
+      throw tele::ConfigError(
+          "--gui needs an X display and DISPLAY is not set (on a machine without one: "
+          "xvfb-run -a -s \"-screen 0 1920x1080x24\" tele-demo --gui ...)");
+    }
     fs::create_directories(dir);
     const fs::path bin = fs::read_symlink("/proc/self/exe").parent_path();
     std::vector<std::string> common = {"--profile", args.profile};
@@ -111,8 +121,10 @@ int main(int argc, char** argv) {
                                             logOf("link"));
       waitReady(*link, logOf("link"), link_out);
     }
+    std::vector<std::string> master_extra = {"--status", "1"};
+    for (const auto& a : window.argv()) master_extra.push_back(a);
     auto master = std::make_unique<ChildProcess>(
-        "tele-master", argvFor("tele-master", "master", {"--status", "1"}), logOf("master"));
+        "tele-master", argvFor("tele-master", "master", master_extra), logOf("master"));
     waitReady(*master, logOf("master"), master_out);
 
     // Live status from the master; any side that dies ends the demo.
@@ -139,11 +151,17 @@ int main(int argc, char** argv) {
       master->waitReadable(std::min(0.2, tele::nsToS(t_end - tele::nowNs())));
       relay();
       int code = 0;
+      bool closed = false;
       for (auto* c : {slave.get(), link.get(), master.get()}) {
-        if (c && c->exited(code))
+        if (!c || !c->exited(code)) continue;
+        // The operator closing the window ends the session like the end of --duration.
+        if (c == master.get() && window.gui && code == 0) {
+          closed = true;
+        } else {
           failed = c->name() + " exited early with code " + std::to_string(code);
+        }
       }
-      if (!failed.empty()) break;
+      if (!failed.empty() || closed) break;
     }
     if (tty) std::cout << "\n";
 

@@ -1,5 +1,6 @@
 // tele-master: the master side of a session: the operator's (simulated) haptic device, sending
-// commands to the slave and rendering its force-torque samples.
+// commands to the slave and rendering its force-torque samples; headless, or with the operator
+// window (--gui) on the main thread.
 #include <poll.h>
 #include <unistd.h>
 
@@ -15,6 +16,7 @@
 #include "tele/engine/camera_command.hpp"
 #include "tele/engine/master_engine.hpp"
 #include "tele/engine/sim_setup.hpp"
+#include "tele/gui/operator_window.hpp"
 
 namespace {
 
@@ -47,6 +49,61 @@ void readCameraCommands(tele::MasterEngine& engine, const std::stop_token& stop)
   }
 }
 
+void printStatus(double t, const tele::MasterStatus& s) {
+  using tele::app::fixed;
+  std::cout << "status: t=" << fixed(t, 1) << "s | FT delay p50 " << fixed(s.ft_delay_ms_p50, 2)
+            << " ms p99 " << fixed(s.ft_delay_ms_p99, 2) << " ms (" << s.ft_samples
+            << " samples) | force " << fixed(s.force_N, 2) << " N | RTT "
+            << (s.clock_synced ? fixed(s.rtt_ms, 2) + " ms" : std::string("-")) << " | link "
+            << s.link_state << " | lost " << s.ft_lost << " | " << s.threading << " | video "
+            << s.frames_decoded << " frames, latency " << fixed(s.video_latency_ms_p50, 1) << " ms"
+            << (s.camera_valid ? " | camera pan " + fixed(s.camera.pan_rad * 57.29578, 1) +
+                                     " tilt " + fixed(s.camera.tilt_rad * 57.29578, 1) + " fov " +
+                                     fixed(s.camera.hfov_rad * 57.29578, 1) +
+                                     (s.camera.follow_hand ? " follow" : "")
+                               : std::string())
+            << " | sync " << s.sync.mode << (s.sync.busy ? " BUSY" : "") << ", "
+            << s.sync.motions_completed << " motions, discrepancy p95 "
+            << fixed(s.sync.discrepancy_mm_p95, 1) << " mm, refused " << s.commands_refused
+            << ", Fro(L) = " << fixed(s.sync.model.a_s_per_mm, 6) << " L + "
+            << fixed(s.sync.model.b_s, 4) << std::endl;
+}
+
+// The window's loop on the main thread until it is closed, the duration has passed or a signal
+// came: the engine's status every half second for the indicators (and every `status_period_s`
+// on stdout), the screenshot when due.
+void runWindow(tele::gui::OperatorWindow& w, tele::MasterEngine& engine, tele::StopSignals& stop,
+               double duration_s, double status_period_s, const tele::app::WindowArgs& args) {
+  const int64_t t0 = tele::nowNs();
+  double next_status = 0.5;
+  double next_print = status_period_s;
+  bool shot_due = !args.screenshot.empty();
+  bool shot_in_flight = false;
+  while (!stop.wait(0.0)) {
+    const double t = tele::nsToS(tele::nowNs() - t0);
+    if (duration_s > 0 && t >= duration_s) break;
+    if (t >= next_status) {
+      const tele::MasterStatus s = engine.status();
+      w.setStatus(s);
+      next_status += 0.5;
+      if (status_period_s > 0 && t >= next_print) {
+        printStatus(t, s);
+        next_print += status_period_s;
+      }
+    }
+    if (shot_due && t >= args.screenshot_after_s) {
+      w.requestScreenshot(args.screenshot);
+      shot_due = false;
+      shot_in_flight = true;
+    }
+    if (!w.frame()) break;
+    if (shot_in_flight && w.screenshotWritten()) {
+      std::cout << "tele-master: screenshot " << args.screenshot << std::endl;
+      shot_in_flight = false;
+    }
+  }
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -58,6 +115,8 @@ int main(int argc, char** argv) {
   double status_period_s = 0.0;
   app.add_option("--status", status_period_s, "Print a status line every S seconds (0: none)")
       ->check(CLI::Range(0.0, 3600.0));
+  tele::app::WindowArgs window;
+  tele::app::addWindowOptions(app, window);
   bool camera_stdin = false;
   app.add_flag("--camera-stdin", camera_stdin,
                "Read camera commands from stdin, one per line: zoom N, fov DEG, pan N, tilt N, "
@@ -68,11 +127,25 @@ int main(int argc, char** argv) {
       std::cout << tele::dumpProfile(p);
       return 0;
     }
+    window.check(args.duration_s);
+    const bool pointer = p.master.device == "pointer";
+    if (pointer && !window.gui) {
+      throw tele::ConfigError("master.device = \"pointer\" is the mouse in the window: add --gui");
+    }
     tele::configureLogging(p, "master");
     tele::SimMasterDevices dev(p);
-    tele::MasterEngine engine(p, dev.op);
+    tele::PointerStylus stylus(tele::PointerStylusParams{0.12, p.master.max_force_N});
+    tele::MasterEngine engine(p, pointer ? static_cast<tele::HapticDevice&>(stylus) : dev.op);
     // The simulated operator watches the display, as a person would (operator.wait_for_arm).
     dev.op.watch(&engine.operatorView());
+    // The window opens before anything starts, so that a missing display starts nothing.
+    std::unique_ptr<tele::gui::OperatorWindow> win;
+    if (window.gui) {
+      engine.enableDisplay();
+      win = std::make_unique<tele::gui::OperatorWindow>(
+          engine, p, pointer ? &stylus : nullptr,
+          tele::gui::WindowOptions{1920, 1080, window.fps, "tele master: " + p.profile.name, true});
+    }
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
     // Asked to stop and joined on every way out of this scope.
@@ -81,38 +154,32 @@ int main(int argc, char** argv) {
       reader = std::jthread([&](std::stop_token st) { readCameraCommands(engine, st); });
     }
     using tele::app::fixed;
-    tele::app::runUntilStopped(
-        stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0, [&](double t) {
-          if (status_period_s <= 0) return;
-          const tele::MasterStatus s = engine.status();
-          std::cout << "status: t=" << fixed(t, 1) << "s | FT delay p50 "
-                    << fixed(s.ft_delay_ms_p50, 2) << " ms p99 " << fixed(s.ft_delay_ms_p99, 2)
-                    << " ms (" << s.ft_samples << " samples) | force " << fixed(s.force_N, 2)
-                    << " N | RTT "
-                    << (s.clock_synced ? fixed(s.rtt_ms, 2) + " ms" : std::string("-"))
-                    << " | link " << s.link_state << " | lost " << s.ft_lost << " | " << s.threading
-                    << " | video " << s.frames_decoded << " frames, latency "
-                    << fixed(s.video_latency_ms_p50, 1) << " ms"
-                    << (s.camera_valid ? " | camera pan " + fixed(s.camera.pan_rad * 57.29578, 1) +
-                                             " tilt " + fixed(s.camera.tilt_rad * 57.29578, 1) +
-                                             " fov " + fixed(s.camera.hfov_rad * 57.29578, 1) +
-                                             (s.camera.follow_hand ? " follow" : "")
-                                       : std::string())
-                    << " | sync " << s.sync.mode << (s.sync.busy ? " BUSY" : "") << ", "
-                    << s.sync.motions_completed << " motions, discrepancy p95 "
-                    << fixed(s.sync.discrepancy_mm_p95, 1) << " mm, refused " << s.commands_refused
-                    << ", Fro(L) = " << fixed(s.sync.model.a_s_per_mm, 6) << " L + "
-                    << fixed(s.sync.model.b_s, 4) << std::endl;
-        });
+    if (win) {
+      runWindow(*win, engine, stop, args.duration_s, status_period_s, window);
+    } else {
+      tele::app::runUntilStopped(stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0,
+                                 [&](double t) {
+                                   if (status_period_s > 0) printStatus(t, engine.status());
+                                 });
+    }
     reader.request_stop();
     if (reader.joinable()) reader.join();
     engine.stop();
     auto m = engine.metrics();
+    if (win) m["window"] = win->metrics();
     // The simulated operator's side of the task: how long it waited for the displayed arm.
     m["operator"] = {{"waited_s", dev.op.waitedS()},
                      {"wait_for_arm", p.op.wait_for_arm},
                      {"done", dev.op.done(tele::nowNs())}};
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);
+    if (win) {
+      const auto& wm = m["window"];
+      std::cout << "summary: window " << wm["frames"] << " frames, " << fixed(wm["fps_median"], 1)
+                << " fps median, draw p50 " << fixed(wm["draw_ms"]["p50"], 2) << " ms, "
+                << wm["video_frames_shown"] << " camera frames shown, capture to screen p50 "
+                << fixed(wm["video_to_screen_ms"]["p50"], 1) << " ms ("
+                << wm["renderer"].get<std::string>() << ")" << std::endl;
+    }
     const auto& d = m["ft_delay_ms"];
     std::cout << "summary: FT delay p50 " << fixed(d["p50"].get<double>(), 3) << " ms p99 "
               << fixed(d["p99"].get<double>(), 3) << " ms max " << fixed(d["max"].get<double>(), 3)

@@ -5,6 +5,7 @@ add_library(tele_drivers STATIC
   src/sim_arm.cpp
   src/sim_fts.cpp
   src/scripted_operator.cpp
+  src/pointer_stylus.cpp
   src/sim_camera.cpp
   src/arm_mirror.cpp)
 add_library(tele::drivers ALIAS tele_drivers)

@@ -33,10 +33,11 @@ tele_add_test(test_threads
 tele_add_test(test_drivers
   SOURCES drivers/test_kinematics.cpp drivers/test_motion_planner.cpp drivers/test_sim_arm.cpp
           drivers/test_sim_fts.cpp drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
-          drivers/test_arm_mirror.cpp
+          drivers/test_arm_mirror.cpp drivers/test_pointer_stylus.cpp
   LIBS tele::drivers tele_rt_guard)
 tele_add_test(test_video
   SOURCES video/test_jpeg.cpp video/test_frame_pool.cpp video/test_sliced_jpeg_decoder.cpp
+          video/test_frame_exchange.cpp
   LIBS tele::video tele::drivers tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
@@ -86,3 +87,12 @@ if(TELE_BUILD_PERF)
                              TELE_CALIBRATE_DIR="$<TARGET_FILE_DIR:tele-calibrate>")
   add_dependencies(test_calibrate_integration tele-calibrate)
 endif()
+
+# GUI tests need an X display: run under xvfb-run with Mesa's software renderer.
+find_program(TELE_XVFB_RUN xvfb-run REQUIRED)
+add_executable(test_gui_scene gui/test_scene_renderer.cpp $<TARGET_OBJECTS:tele_doctest_main>)
+target_link_libraries(test_gui_scene PRIVATE tele::gui_scene glfw doctest::doctest tele_options)
+target_include_directories(test_gui_scene PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+add_test(NAME test_gui_scene
+         COMMAND ${TELE_XVFB_RUN} -a -s "-screen 0 1920x1080x24" $<TARGET_FILE:test_gui_scene>)
+set_tests_properties(test_gui_scene PROPERTIES LABELS gui ENVIRONMENT "LIBGL_ALWAYS_SOFTWARE=1")

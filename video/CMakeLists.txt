@@ -10,6 +10,7 @@ find_library(TELE_JPEG_LIBRARY NAMES jpeg REQUIRED)
 add_library(tele_video STATIC
   src/frame.cpp
   src/frame_pool.cpp
+  src/frame_exchange.cpp
   src/jpeg.cpp
   src/sliced_jpeg_decoder.cpp)
 add_library(tele::video ALIAS tele_video)

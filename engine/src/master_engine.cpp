@@ -14,6 +14,7 @@
 #include "tele/core/teleop_mapping.hpp"
 #include "tele/engine/command_gate.hpp"
 #include "tele/engine/phase_aligner.hpp"
+#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/vr_sync.hpp"
 #include "tele/net/clock_sync.hpp"
 #include "tele/net/udp_channel.hpp"
@@ -32,21 +33,13 @@ struct FtArrival {
   int64_t arrival_ns = 0;  // master clock, when the receive thread took it off the socket
 };
 
-Quat rpyDeg(const std::array<double, 3>& rpy) {
-  constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
-  return Quat(Eigen::AngleAxisd(rpy[2] * kDegToRad, Vec3::UnitZ()) *
-              Eigen::AngleAxisd(rpy[1] * kDegToRad, Vec3::UnitY()) *
-              Eigen::AngleAxisd(rpy[0] * kDegToRad, Vec3::UnitX()));
-}
-
 TeleopParams teleopParams(const Profile& p) {
-  return TeleopParams{p.master.position_scale, rpyDeg(p.master.device_rpy_deg),
-                      p.master.map_orientation};
+  return TeleopParams{p.master.position_scale, deviceInBase(p), p.master.map_orientation};
 }
 
 ForceMappingParams forceParams(const Profile& p, double device_max_N) {
   return ForceMappingParams{p.master.force_scale, std::min(p.master.max_force_N, device_max_N),
-                            p.master.max_force_rate_N_per_s, rpyDeg(p.master.device_rpy_deg)};
+                            p.master.max_force_rate_N_per_s, deviceInBase(p)};
 }
 
 }  // namespace
@@ -67,7 +60,7 @@ struct MasterEngine::Impl {
         aligner(period_ns, static_cast<int64_t>(profile.master.phase_margin_us * 1e3),
                 profile.master.phase_align),
         link(profile.net.link_timeout_ms) {
-    if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, vr_hand);
+    if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, feed.shown_hand);
   }
 
   // ---- single-thread mode --------------------------------------------------------------------
@@ -94,7 +87,7 @@ struct MasterEngine::Impl {
   // Real-time safe.
   void renderTick() noexcept {
     Pose shown;
-    if (vr.step(nowNs(), shown)) vr_hand.write(shown);
+    if (vr.step(nowNs(), shown)) feed.shown_hand.write(shown);
     if (video) video->renderTick();
   }
 
@@ -125,7 +118,7 @@ struct MasterEngine::Impl {
     }
     if (anchored) {
       const Pose target = mapping.update(hs.X_device_stylus, hs.buttons);
-      hand_target.write(target);
+      feed.hand_target.write(target);
       if (t.index % static_cast<uint64_t>(p.master.command_divider) == 0) {
         commandTick(target, hs.buttons, now);
       }
@@ -165,14 +158,21 @@ struct MasterEngine::Impl {
     // with its whole wait even when a newer one superseded it.
     if (fresh) {
       net::ClockEstimate ce;
+      HapticLive live;
       if (clock.read(ce) && ce.valid) {
         for (size_t i = 0; i < taken; ++i)
           ft_delay_ns.record(t_written - (sensed_ns[i] - ce.offset_ns));
         newest_sensed_master_ns.store(newest.sample.sensed_ns - ce.offset_ns,
                                       std::memory_order_relaxed);
+        live.ft_delay_ms = nsToMs(t_written - (newest.sample.sensed_ns - ce.offset_ns));
       } else {
         bump(ft_unsynced);
       }
+      live.force_device_N = f;
+      live.ft_force_base_N = newest.sample.R_base_sensor * newest.sample.w_sensor.force_N;
+      live.written_ns = t_written;
+      live.samples = ++ft_rendered;
+      feed.haptic.write(live);
     }
     for (int i = 0; i < 3; ++i)
       force_N[static_cast<size_t>(i)].store(f[i], std::memory_order_relaxed);
@@ -259,6 +259,7 @@ struct MasterEngine::Impl {
       vr.motionReport(*mr);
     } else if (const auto* as = std::get_if<net::ArmStateMsg>(&m.payload)) {
       vr.armState(*as);
+      feed.arm_state.write(*as);
     } else {
       bump(wrong_direction);
     }
@@ -293,7 +294,7 @@ struct MasterEngine::Impl {
   void sendHeartbeat() {
     net::HeartbeatMsg hb{net::Role::kMaster, last_seq_from_slave, Pose{}};
     Pose target;
-    if (hand_target.read(target)) hb.X_base_hand = target;
+    if (feed.hand_target.read(target)) hb.X_base_hand = target;
     sendFromNet(hb);
     arm(heartbeat_timer, p.net.heartbeat_ms, [this] { sendHeartbeat(); });
   }
@@ -355,7 +356,6 @@ struct MasterEngine::Impl {
   // The VR arm's synchronisation: the gate in the haptic thread, the display in the render stage.
   CommandGate gate;
   VrSync vr;
-  Mailbox<Pose> vr_hand;  // the displayed hand pose, render stage -> compositor
   std::atomic<uint64_t> commands_gated{0};
   std::atomic<uint64_t> commands_refused{0};
   std::atomic<uint64_t> gate_timeouts{0};
@@ -377,11 +377,11 @@ struct MasterEngine::Impl {
   int64_t t_start_ns = 0;
   int64_t t_stop_ns = 0;
 
-  // Hand-offs between the threads.
+  // Hand-offs between the threads; what a display reads (poses, frames, live values) in feed.
+  DisplayFeed feed;
   SpscRing<FtArrival> ft_ring{1024};
   Mailbox<net::ClockEstimate> clock;
   Mailbox<Pose> slave_hand;
-  Mailbox<Pose> hand_target;
 
   // Haptic-thread state.
   TeleopMapping mapping;
@@ -401,6 +401,7 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> ft_stale_fades{0};
   std::atomic<uint64_t> reanchors{0};
   std::atomic<int64_t> newest_sensed_master_ns{0};
+  uint64_t ft_rendered = 0;
   std::array<std::atomic<double>, 3> force_N{};
   std::atomic<double> peak_force_N{0.0};
 
@@ -550,6 +551,19 @@ uint32_t MasterEngine::sendCameraControl(net::CameraControlMsg control) {
   const net::Header h{net::MsgType::kCameraControl, control.control_id, nowNs()};
   const size_t n = net::encode(h, control, buf);
   return m.channel->sendTo({buf.data(), n}, m.peer) ? control.control_id : 0;
+}
+
+void MasterEngine::enableDisplay() {
+  Impl& m = *impl_;
+  if (m.started || m.t_start_ns != 0) throw Error("enableDisplay() must come before start()");
+  if (m.video && !m.feed.video()) {
+    m.feed.enableVideo(m.p.video.width, m.p.video.height);
+    m.video->setDisplay(m.feed.video());
+  }
+}
+
+DisplayFeed& MasterEngine::display() {
+  return impl_->feed;
 }
 
 const OperatorView& MasterEngine::operatorView() const {

@@ -236,11 +236,16 @@ void MasterVideo::renderTick() noexcept {
     newest = k;
   }
   if (newest != video::FramePool::kNoFrame) {
-    compositor_.setVideo(pool_.frame(newest));
+    if (display_) {
+      (void)display_->publishCopy(pool_.frame(newest));  // the pool's frames fit it
+    } else {
+      compositor_.setVideo(pool_.frame(newest));
+    }
   }
-  // The VR arm at the displayed hand pose (inverse kinematics, seeded with the last).
+  // Headless: the VR arm at the displayed hand pose (inverse kinematics, seeded with the last).
+  // The window draws the arm itself.
   Pose hand;
-  if (arm_pose_.read(hand)) {
+  if (!display_ && arm_pose_.read(hand)) {
     JointVector q;
     if (kin_.inverse(hand, q_view_, q)) q_view_ = q;
     compositor_.drawArm(q_view_, hand.p);
@@ -278,7 +283,7 @@ uint64_t MasterVideo::framesDropped() const {
   const net::ReassemblyCounters& c = reasm_.counters();
   return c.frames_dropped + c.frames_too_large + c.frames_stale + no_slot_.load() +
          superseded_queued_.load() + no_frame_.load() + decode_failed_.load() +
-         superseded_decoded_.load();
+         superseded_decoded_.load() + (display_ ? display_->superseded() : 0);
 }
 
 nlohmann::json MasterVideo::metrics() const {
@@ -308,6 +313,11 @@ nlohmann::json MasterVideo::metrics() const {
       {"renders", renders_.load()},
       {"decode_slices", decode_slices_.load()},
       {"composed_unsynced", composed_unsynced_.load()},
+      {"display",
+       {{"enabled", display_ != nullptr},
+        {"published", display_ ? display_->published() : 0},
+        {"taken", display_ ? display_->taken() : 0},
+        {"superseded", display_ ? display_->superseded() : 0}}},
       {"dropped",
        {{"reassembly_incomplete", c.frames_dropped},
         {"reassembly_evicted", c.frames_evicted},
@@ -319,7 +329,8 @@ nlohmann::json MasterVideo::metrics() const {
         {"superseded_before_decode", superseded_queued_.load()},
         {"no_decode_frame", no_frame_.load()},
         {"decode_failed", decode_failed_.load()},
-        {"superseded_before_render", superseded_decoded_.load()}}},
+        {"superseded_before_render", superseded_decoded_.load()},
+        {"superseded_before_display", display_ ? display_->superseded() : 0}}},
       {"fragments",
        {{"received", c.fragments_received},
         {"duplicate", c.fragments_duplicate},

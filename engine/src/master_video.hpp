@@ -1,5 +1,6 @@
 // The master's video path: video socket -> reassembly -> JPEG slot queue -> decode into a
-// preallocated frame pool -> render (compose the newest frame with the VR arm view).
+// preallocated frame pool -> render (compose the newest frame with the VR arm view headless, or
+// publish it to the operator window's frame exchange).
 //
 // The stages are the same in both threading modes; who runs them differs:
 //   multi   video-rx thread: onDatagram() (Asio on its own io_context); decode thread:
@@ -32,6 +33,7 @@
 #include "tele/threads/doorbell.hpp"
 #include "tele/threads/mailbox.hpp"
 #include "tele/threads/spsc_ring.hpp"
+#include "tele/video/frame_exchange.hpp"
 #include "tele/video/frame_pool.hpp"
 #include "tele/video/sliced_jpeg_decoder.hpp"
 
@@ -62,7 +64,12 @@ class MasterVideo {
   // Wakes and ends decodeLoop().
   void stopDecodeLoop() noexcept;
 
-  // Render stage: takes the newest decoded frame, composes it with the VR view. Real-time safe.
+  // Before the stages start: the render stage publishes each new frame to `display` (the
+  // operator window takes it from there) instead of composing it headless. Null: headless.
+  void setDisplay(video::FrameExchange* display) noexcept { display_ = display; }
+
+  // Render stage: takes the newest decoded frame and composes it with the VR view, or publishes
+  // it to the display. Real-time safe.
   void renderTick() noexcept;
 
   // Counters for status lines; any thread.
@@ -134,6 +141,7 @@ class MasterVideo {
   SpscRing<int> decoded_;
 
   // Render stage.
+  video::FrameExchange* display_ = nullptr;
   Compositor compositor_;
   ArmKinematics kin_;
   JointVector q_view_;

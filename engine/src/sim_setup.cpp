@@ -26,6 +26,14 @@ SimFtsParams simFtsParams(const Profile& p) {
   return f;
 }
 
+Quat deviceInBase(const Profile& p) {
+  constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+  const auto& rpy = p.master.device_rpy_deg;
+  return Quat(Eigen::AngleAxisd(rpy[2] * kDegToRad, Vec3::UnitZ()) *
+              Eigen::AngleAxisd(rpy[1] * kDegToRad, Vec3::UnitY()) *
+              Eigen::AngleAxisd(rpy[0] * kDegToRad, Vec3::UnitX()));
+}
+
 SimCameraParams simCameraParams(const Profile& p) {
   SimCameraParams c;
   c.format = CameraFormat{p.video.width, p.video.height, p.video.fps};

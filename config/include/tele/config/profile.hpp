@@ -148,7 +148,7 @@ struct SyncConfig {
 
 struct MasterConfig {
   double haptic_rate_hz = 1000.0;
-  std::string device = "scripted";
+  std::string device = "scripted";  // or "pointer": mouse and keyboard, needs the window
   double position_scale = 3.0;
   std::array<double, 3> device_rpy_deg{0.0, 0.0, 0.0};  // device frame in the base frame
   bool map_orientation = true;

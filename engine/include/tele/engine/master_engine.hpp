@@ -36,6 +36,7 @@
 #include "tele/config/profile.hpp"
 #include "tele/drivers/haptic_device.hpp"
 #include "tele/drivers/operator_view.hpp"
+#include "tele/engine/display_feed.hpp"
 #include "tele/engine/vr_sync.hpp"
 #include "tele/net/wire.hpp"
 
@@ -93,6 +94,15 @@ class MasterEngine {
   // not sent. Any thread (calls may overlap each other and status()), but not concurrently with
   // start() or stop(); not for the haptic loop.
   uint32_t sendCameraControl(net::CameraControlMsg control);
+
+  // Before start(): the render stage hands camera frames to display() instead of composing them
+  // headless (the operator window does this). Throws tele::Error after start().
+  void enableDisplay();
+  // What a display thread reads: the newest frame (after enableDisplay()), the VR arm's displayed
+  // hand, the commanded target, the real arm's state and the haptic loop's live values. One
+  // display thread takes frames; the mailboxes may be read by any. Valid for the engine's
+  // lifetime.
+  [[nodiscard]] DisplayFeed& display();
 
   // What the display shows the operator (the VR arm's hand, the busy indicator), for a simulated
   // operator that watches it (ScriptedOperator::watch). Valid for the engine's lifetime.

@@ -17,6 +17,8 @@ namespace tele {
 
 SimArmParams simArmParams(const Profile& p);
 SimFtsParams simFtsParams(const Profile& p);
+// The haptic device frame's orientation in the robot base frame (master.device_rpy_deg).
+Quat deviceInBase(const Profile& p);
 // The camera at video.width x video.height and video.fps.
 SimCameraParams simCameraParams(const Profile& p);
 // The operator plans in the base frame around the simulated arm's home pose.

@@ -1,0 +1,662 @@
+#include "tele/gui/operator_window.hpp"
+
+// libepoxy's GL header first, then GLFW without its own GL header.
+#include <epoxy/gl.h>
+#define GLFW_INCLUDE_NONE
+#include <GLFW/glfw3.h>
+#include <backends/imgui_impl_glfw.h>
+#include <backends/imgui_impl_opengl3.h>
+#include <imgui.h>
+#include <stb_image_write.h>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <thread>
+
+#include "tele/core/clock.hpp"
+#include "tele/core/error.hpp"
+#include "tele/core/histogram.hpp"
+#include "tele/core/metrics_json.hpp"
+#include "tele/drivers/kinematics.hpp"
+#include "tele/drivers/work_cell.hpp"
+#include "tele/engine/sim_setup.hpp"
+#include "tele/gui/scene_renderer.hpp"
+
+namespace tele::gui {
+
+namespace {
+
+constexpr double kRadToDeg = 57.29577951308232;
+constexpr int kPlotPoints = 600;                // 10 s at 60 frames/s
+constexpr double kHandMetresPerPixel = 0.0005;  // a drag moves the hand 0.5 mm per pixel
+constexpr double kHandMetresPerNotch = 0.005;   // a wheel notch moves it 5 mm in depth
+constexpr double kContactShowM = 0.004;         // the contact marker shows within 4 mm of a surface
+
+// A ring of the last kPlotPoints values for ImGui::PlotLines (oldest at `next`).
+struct PlotRing {
+  std::array<float, kPlotPoints> v{};
+  int next = 0;
+  void push(float x) noexcept {
+    v[static_cast<size_t>(next)] = x;
+    next = (next + 1) % kPlotPoints;
+  }
+  [[nodiscard]] float max() const noexcept { return *std::max_element(v.begin(), v.end()); }
+};
+
+void glfwErrorToStderr(int code, const char* what) {
+  std::fprintf(stderr, "glfw error %d: %s\n", code, what);
+}
+
+ImVec4 stateColour(bool good) {
+  return good ? ImVec4(0.35f, 0.85f, 0.4f, 1.0f) : ImVec4(0.95f, 0.3f, 0.25f, 1.0f);
+}
+
+}  // namespace
+
+WindowLayout computeLayout(int width, int height, int video_w, int video_h) noexcept {
+  WindowLayout l;
+  const int top_h = std::max(1, height * 2 / 3);
+  const int video_area_w = std::min(width * 2 / 3, top_h * 16 / 9);
+  l.video_area = Rect{0, 0, video_area_w, top_h};
+  l.scene = Rect{video_area_w, 0, width - video_area_w, top_h};
+  const int bottom_h = height - top_h;
+  l.joints = Rect{0, top_h, width / 4, bottom_h};
+  l.camera = Rect{width / 4, top_h, width / 4, bottom_h};
+  l.status = Rect{width / 2, top_h, width - width / 2, bottom_h};
+  if (video_w > 0 && video_h > 0) {
+    // Never enlarged: 1:1 when it fits, so that every pixel on screen is a decoded one.
+    const double s = std::min({1.0, static_cast<double>(l.video_area.w) / video_w,
+                               static_cast<double>(l.video_area.h) / video_h});
+    const int w = static_cast<int>(std::floor(video_w * s));
+    const int h = static_cast<int>(std::floor(video_h * s));
+    l.video = Rect{(l.video_area.w - w) / 2, (l.video_area.h - h) / 2, w, h};
+  }
+  return l;
+}
+
+void writePng(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb) {
+  if (width <= 0 || height <= 0 || rgb.size() != static_cast<size_t>(width) * height * 3) {
+    throw Error("screenshot: no pixels to write to " + path);
+  }
+  if (stbi_write_png(path.c_str(), width, height, 3, rgb.data(), width * 3) == 0) {
+    throw Error("screenshot: cannot write " + path);
+  }
+}
+
+struct OperatorWindow::Impl {
+  Impl(MasterEngine& e, const Profile& p, PointerStylus* s, const WindowOptions& o)
+      : engine(e),
+        profile(p),
+        stylus(s),
+        options(o),
+        kin(ArmGeometry{}),
+        cell(WorkCell::standard()),
+        device_in_base(deviceInBase(p)),
+        q_shown(ArmGeometry{}.q_home),
+        q_shown_deg(q_shown * kRadToDeg) {}
+
+  MasterEngine& engine;
+  Profile profile;
+  PointerStylus* stylus;
+  WindowOptions options;
+  GLFWwindow* window = nullptr;
+  std::string renderer;  // GL_RENDERER, for the metrics
+  bool imgui_glfw = false;
+  bool imgui_gl = false;
+  std::unique_ptr<SceneRenderer> scene;
+  OrbitCamera view;
+  ArmKinematics kin;
+  WorkCell cell;
+  Quat device_in_base;
+
+  // Video texture, attached to a framebuffer to blit it from.
+  GLuint texture = 0;
+  GLuint video_fbo = 0;
+  std::vector<uint32_t> rgba;  // the frame as RGBA (little endian: R in the low byte)
+  int tex_w = 0;
+  int tex_h = 0;
+
+  // What the panels show.
+  MasterStatus status;
+  bool have_status = false;
+  JointVector q_shown;
+  JointVector q_shown_deg;
+  bool have_real = false;
+  JointVector q_real_deg = JointVector::Zero();
+  PlotRing plot_delay;
+  PlotRing plot_force;
+  bool gripper = false;
+
+  // Pacing and metrics.
+  int64_t next_frame_ns = 0;
+  int64_t last_swap_ns = 0;
+  uint64_t frames = 0;
+  uint64_t video_frames_shown = 0;
+  uint64_t camera_clicks = 0;
+  Histogram frame_interval_ns;
+  Histogram draw_ns;
+  Histogram video_to_screen_ns;
+  int64_t pending_capture_ns = 0;  // capture time (slave clock) of a frame taken, not yet shown
+  std::string screenshot_path;
+
+  void open();
+  void close() noexcept;
+  void handleInput();
+  void uploadFrame(const video::RgbFrame& f);
+  void drawVideo(const WindowLayout& l, int fb_h, int win_w, int win_h);
+  void drawPanels(const WindowLayout& l);
+  void cameraButton(const char* label, net::CameraControlMsg c, const ImVec2& size);
+};
+
+void OperatorWindow::Impl::open() {
+  glfwSetErrorCallback(glfwErrorToStderr);
+  if (!glfwInit()) {
+    throw Error(
+        "window: cannot open the display (is DISPLAY set? headless machines: run under "
+        "xvfb-run, or use --headless)");
+  }
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MAJOR, 3);
+  glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
+  glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
+  glfwWindowHint(GLFW_OPENGL_FORWARD_COMPAT, GLFW_TRUE);
+  glfwWindowHint(GLFW_VISIBLE, options.visible ? GLFW_TRUE : GLFW_FALSE);
+  window = glfwCreateWindow(options.width, options.height, options.title.c_str(), nullptr, nullptr);
+  if (!window) {
+    glfwTerminate();
+    throw Error("window: no OpenGL 3.3 core context on this display");
+  }
+  glfwMakeContextCurrent(window);
+  glfwSwapInterval(0);  // paced by frame() itself: Xvfb has no vertical blank
+  renderer = reinterpret_cast<const char*>(glGetString(GL_RENDERER));
+
+  IMGUI_CHECKVERSION();
+  ImGui::CreateContext();
+  ImGui::GetIO().IniFilename = nullptr;  // the layout is fixed: nothing to remember
+  ImGui::StyleColorsDark();
+  // The panels' background is a scissored clear (cheap), not a blended quad per panel (a
+  // software renderer pays for every blended pixel): Dear ImGui skips fully transparent fills.
+  ImGui::GetStyle().Colors[ImGuiCol_WindowBg].w = 0.0f;
+  imgui_glfw = ImGui_ImplGlfw_InitForOpenGL(window, true);
+  imgui_gl = imgui_glfw && ImGui_ImplOpenGL3_Init("#version 330 core");
+  if (!imgui_gl) throw Error("window: Dear ImGui's GLFW/OpenGL 3 back ends did not start");
+
+  scene = std::make_unique<SceneRenderer>(ArmGeometry{}, cell);
+  glGenTextures(1, &texture);
+  glBindTexture(GL_TEXTURE_2D, texture);
+  // Nearest: at 1:1 every screen pixel is exactly one decoded pixel.
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  glGenFramebuffers(1, &video_fbo);
+}
+
+void OperatorWindow::Impl::close() noexcept {
+  if (!window) return;
+  glfwMakeContextCurrent(window);
+  if (video_fbo) glDeleteFramebuffers(1, &video_fbo);
+  if (texture) glDeleteTextures(1, &texture);
+  scene.reset();
+  if (imgui_gl) ImGui_ImplOpenGL3_Shutdown();
+  if (imgui_glfw) ImGui_ImplGlfw_Shutdown();
+  if (ImGui::GetCurrentContext()) ImGui::DestroyContext();
+  glfwDestroyWindow(window);
+  glfwTerminate();
+  window = nullptr;
+}
+
+// Mouse and keyboard: the 3D view's drags move the hand (pointer stylus) or orbit the view.
+void OperatorWindow::Impl::handleInput() {
+  const ImGuiIO& io = ImGui::GetIO();
+  WindowLayout l;
+  int w = 0;
+  int h = 0;
+  glfwGetWindowSize(window, &w, &h);
+  l = computeLayout(w, h, tex_w, tex_h);
+  const bool in_scene = l.scene.contains(io.MousePos.x, io.MousePos.y) && !io.WantCaptureMouse;
+  const ImVec2 d = io.MouseDelta;
+  if (in_scene && ImGui::IsMouseDown(ImGuiMouseButton_Right)) {
+    view.yaw_rad -= d.x * 0.005;
+    view.pitch_rad = std::clamp(view.pitch_rad + d.y * 0.005, -0.2, 1.5);
+  }
+  if (in_scene && io.MouseWheel != 0.0f && io.KeyCtrl) {
+    view.distance_m = std::clamp(view.distance_m * std::pow(0.9, io.MouseWheel), 0.4, 5.0);
+  }
+  if (!stylus) return;
+  // The hand moves in the base frame along the view's axes; the stylus moves by that divided by
+  // the teleoperation scale, in the device frame.
+  const Vec3 forward = view.up().cross(view.right());
+  Vec3 d_base = Vec3::Zero();
+  if (in_scene && ImGui::IsMouseDown(ImGuiMouseButton_Left)) {
+    if (io.KeyShift) {
+      d_base = forward * (-d.y * kHandMetresPerPixel);
+    } else {
+      d_base = (view.right() * d.x - view.up() * d.y) * kHandMetresPerPixel;
+    }
+  }
+  if (in_scene && io.MouseWheel != 0.0f && !io.KeyCtrl) {
+    d_base += forward * (io.MouseWheel * kHandMetresPerNotch);
+  }
+  if (d_base.squaredNorm() > 0.0) {
+    stylus->moveBy(device_in_base.conjugate() * d_base / profile.master.position_scale);
+  }
+  // Dear ImGui 1.86 indexes keys by the GLFW back end's key codes.
+  if (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_G, false)) gripper = !gripper;
+  const bool clutch = !io.WantCaptureKeyboard && ImGui::IsKeyDown(GLFW_KEY_SPACE);
+  const uint32_t buttons = (clutch ? kButtonClutch : 0u) | (gripper ? kButtonGripper : 0u);
+  if (buttons != stylus->state().buttons) stylus->setButtons(buttons);
+}
+
+// RGB to RGBA here, in one tight loop: handed RGB, a software renderer converts byte by byte (a
+// quarter of the window thread's time at 1280x720, 30 frames/s); handed RGBA, it copies.
+void OperatorWindow::Impl::uploadFrame(const video::RgbFrame& f) {
+  const size_t n = static_cast<size_t>(f.width()) * f.height();
+  if (rgba.size() < n) rgba.resize(n);
+  for (int y = 0; y < f.height(); ++y) {
+    const uint8_t* s = f.row(y);
+    uint32_t* d = rgba.data() + static_cast<size_t>(y) * f.width();
+    // Four bytes at a time (the fourth is the next pixel's red, replaced by the opaque alpha);
+    // the row's last pixel byte by byte, so as not to read past the frame.
+    const int w = f.width();
+    for (int x = 0; x + 1 < w; ++x, s += 3) {
+      uint32_t v;
+      std::memcpy(&v, s, 4);
+      d[x] = v | 0xFF000000u;
+    }
+    d[w - 1] = uint32_t{s[0]} | uint32_t{s[1]} << 8 | uint32_t{s[2]} << 16 | 0xFF000000u;
+  }
+  glBindTexture(GL_TEXTURE_2D, texture);
+  glPixelStorei(GL_UNPACK_ALIGNMENT, 4);
+  if (f.width() != tex_w || f.height() != tex_h) {
+    glTexImage2D(GL_TEXTURE_2D, 0, GL_RGBA8, f.width(), f.height(), 0, GL_RGBA, GL_UNSIGNED_BYTE,
+                 rgba.data());
+    tex_w = f.width();
+    tex_h = f.height();
+    glBindFramebuffer(GL_FRAMEBUFFER, video_fbo);
+    glFramebufferTexture2D(GL_FRAMEBUFFER, GL_COLOR_ATTACHMENT0, GL_TEXTURE_2D, texture, 0);
+    glBindFramebuffer(GL_FRAMEBUFFER, 0);
+  } else {
+    glTexSubImage2D(GL_TEXTURE_2D, 0, 0, 0, f.width(), f.height(), GL_RGBA, GL_UNSIGNED_BYTE,
+                    rgba.data());
+  }
+}
+
+// The camera frame goes to the window by a blit (a copy, flipped: its first row is the top), not
+// a blended quad; the rest of the video area is cleared.
+void OperatorWindow::Impl::drawVideo(const WindowLayout& l, int fb_h, int win_w, int win_h) {
+  int fb_w = 0;
+  glfwGetFramebufferSize(window, &fb_w, &fb_h);
+  const double sx = win_w > 0 ? static_cast<double>(fb_w) / win_w : 1.0;
+  const double sy = win_h > 0 ? static_cast<double>(fb_h) / win_h : 1.0;
+  auto glRect = [&](const Rect& r, int& x0, int& y0, int& x1, int& y1) {
+    x0 = static_cast<int>(std::lround(r.x * sx));
+    x1 = static_cast<int>(std::lround((r.x + r.w) * sx));
+    y0 = fb_h - static_cast<int>(std::lround((r.y + r.h) * sy));
+    y1 = fb_h - static_cast<int>(std::lround(r.y * sy));
+  };
+  int x0 = 0;
+  int y0 = 0;
+  int x1 = 0;
+  int y1 = 0;
+  const bool covered = tex_w > 0 && l.video.x == l.video_area.x && l.video.y == l.video_area.y &&
+                       l.video.w == l.video_area.w && l.video.h == l.video_area.h;
+  if (!covered) {
+    glRect(l.video_area, x0, y0, x1, y1);
+    glEnable(GL_SCISSOR_TEST);
+    glScissor(x0, y0, x1 - x0, y1 - y0);
+    glClearColor(0.06f, 0.07f, 0.09f, 1.0f);
+    glClear(GL_COLOR_BUFFER_BIT);
+    glDisable(GL_SCISSOR_TEST);
+  }
+  if (tex_w == 0) return;
+  glRect(l.video, x0, y0, x1, y1);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, video_fbo);
+  glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+  const bool one_to_one = x1 - x0 == tex_w && y1 - y0 == tex_h;
+  glBlitFramebuffer(0, 0, tex_w, tex_h, x0, y1, x1, y0, GL_COLOR_BUFFER_BIT,
+                    one_to_one ? GL_NEAREST : GL_LINEAR);
+  glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
+}
+
+void OperatorWindow::Impl::cameraButton(const char* label, net::CameraControlMsg c,
+                                        const ImVec2& size) {
+  if (ImGui::Button(label, size)) {
+    ++camera_clicks;
+    (void)engine.sendCameraControl(c);
+  }
+}
+
+void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
+  constexpr ImGuiWindowFlags kPanel = ImGuiWindowFlags_NoMove | ImGuiWindowFlags_NoResize |
+                                      ImGuiWindowFlags_NoCollapse |
+                                      ImGuiWindowFlags_NoSavedSettings;
+  auto place = [](const Rect& r) {
+    ImGui::SetNextWindowPos(ImVec2(static_cast<float>(r.x), static_cast<float>(r.y)));
+    ImGui::SetNextWindowSize(ImVec2(static_cast<float>(r.w), static_cast<float>(r.h)));
+  };
+
+  if (tex_w == 0) {
+    ImGui::GetBackgroundDrawList()->AddText(
+        ImVec2(static_cast<float>(l.video_area.x + 20), static_cast<float>(l.video_area.y + 20)),
+        IM_COL32(200, 200, 200, 255),
+        profile.video.enabled ? "waiting for the camera..." : "video off (video.enabled = false)");
+  }
+
+  place(l.joints);
+  ImGui::Begin("Joint angles", nullptr, kPanel);
+  if (ImGui::BeginTable("joints", 3, ImGuiTableFlags_Borders | ImGuiTableFlags_RowBg)) {
+    ImGui::TableSetupColumn("joint");
+    ImGui::TableSetupColumn("VR arm (deg)");
+    ImGui::TableSetupColumn("real arm (deg)");
+    ImGui::TableHeadersRow();
+    for (int j = 0; j < kArmJoints; ++j) {
+      ImGui::TableNextRow();
+      ImGui::TableNextColumn();
+      ImGui::Text("J%d", j + 1);
+      ImGui::TableNextColumn();
+      ImGui::Text("%8.2f", q_shown_deg[j]);
+      ImGui::TableNextColumn();
+      if (have_real) {
+        ImGui::Text("%8.2f", q_real_deg[j]);
+      } else {
+        ImGui::TextUnformatted("-");
+      }
+    }
+    ImGui::EndTable();
+  }
+  if (stylus) {
+    const Vec3 p = stylus->state().X_device_stylus.p * 1e3;
+    ImGui::Text("stylus %.1f %.1f %.1f mm%s%s", p.x(), p.y(), p.z(),
+                stylus->state().buttons & kButtonClutch ? "  CLUTCH" : "",
+                gripper ? "  GRIPPER" : "");
+  } else {
+    ImGui::TextUnformatted("hand: scripted operator");
+  }
+  ImGui::End();
+
+  place(l.camera);
+  ImGui::Begin("Camera", nullptr, kPanel);
+  const float bw = (static_cast<float>(l.camera.w) - 40.0f) / 3.0f;
+  const ImVec2 b(bw, 36.0f);
+  net::CameraControlMsg c;
+  c.op = net::CameraOp::kZoomSteps;
+  c.zoom_steps = 1;
+  cameraButton("Zoom in", c, b);
+  ImGui::SameLine();
+  c.op = net::CameraOp::kPanTiltSteps;
+  c.zoom_steps = 0;
+  c.tilt_steps = 1;
+  cameraButton("Tilt up", c, b);
+  ImGui::SameLine();
+  c = net::CameraControlMsg{};
+  c.op = net::CameraOp::kZoomSteps;
+  c.zoom_steps = -1;
+  cameraButton("Zoom out", c, b);
+  c = net::CameraControlMsg{};
+  c.op = net::CameraOp::kPanTiltSteps;
+  c.pan_steps = 1;
+  cameraButton("Pan left", c, b);
+  ImGui::SameLine();
+  c = net::CameraControlMsg{};
+  c.op = net::CameraOp::kSetPanTilt;
+  cameraButton("Home", c, b);
+  ImGui::SameLine();
+  c = net::CameraControlMsg{};
+  c.op = net::CameraOp::kPanTiltSteps;
+  c.pan_steps = -1;
+  cameraButton("Pan right", c, b);
+  c = net::CameraControlMsg{};
+  c.op = net::CameraOp::kPanTiltSteps;
+  c.tilt_steps = -1;
+  ImGui::Dummy(ImVec2(bw, 1.0f));
+  ImGui::SameLine();
+  cameraButton("Tilt down", c, b);
+  const bool following = have_status && status.camera_valid && status.camera.follow_hand;
+  c = net::CameraControlMsg{};
+  c.op = net::CameraOp::kFollowHand;
+  c.on = !following;
+  cameraButton(following ? "Follow hand: on" : "Follow hand: off", c, ImVec2(3 * bw + 16, 36.0f));
+  if (have_status && status.camera_valid) {
+    ImGui::Text("pan %.1f  tilt %.1f  fov %.1f deg  (control #%u applied)",
+                status.camera.pan_rad * kRadToDeg, status.camera.tilt_rad * kRadToDeg,
+                status.camera.hfov_rad * kRadToDeg, status.camera.last_control_id);
+  } else {
+    ImGui::TextUnformatted("camera: no state yet");
+  }
+  ImGui::End();
+
+  place(l.status);
+  ImGui::Begin("Status", nullptr, kPanel);
+  if (have_status) {
+    const VrSyncStatus& s = status.sync;
+    ImGui::Text("sync %s", s.mode);
+    ImGui::SameLine();
+    if (std::string(s.mode) == "blocking") {
+      ImGui::TextColored(stateColour(!s.busy), s.busy ? "BUSY" : "READY");
+      ImGui::SameLine();
+    }
+    ImGui::Text("| refused %llu | discrepancy p95 %.1f mm",
+                static_cast<unsigned long long>(status.commands_refused), s.discrepancy_mm_p95);
+    ImGui::Text("threading %s", status.threading.c_str());
+    if (status.threading == "single") {
+      ImGui::SameLine();
+      ImGui::Text("(time slice %d us)", profile.threading.time_slice_us);
+    }
+    ImGui::Text("link");
+    ImGui::SameLine();
+    ImGui::TextColored(stateColour(status.link_state == "up"), "%s", status.link_state.c_str());
+    ImGui::SameLine();
+    ImGui::Text("| RTT %.2f ms | clock offset %.3f ms | FT lost %llu | FT age %.1f ms",
+                status.rtt_ms, status.clock_offset_ms,
+                static_cast<unsigned long long>(status.ft_lost), status.ft_age_ms);
+  } else {
+    ImGui::TextUnformatted("waiting for the engine's status...");
+  }
+  const float pw = static_cast<float>(l.status.w) - 24.0f;
+  const float ph = std::max(40.0f, (static_cast<float>(l.status.h) - 150.0f) / 2.0f);
+  char label[96];
+  std::snprintf(
+      label, sizeof label, "FT delay (ms), last 10 s: now %.2f",
+      plot_delay.v[static_cast<size_t>((plot_delay.next + kPlotPoints - 1) % kPlotPoints)]);
+  ImGui::TextUnformatted(label);
+  ImGui::PlotLines("##delay", plot_delay.v.data(), kPlotPoints, plot_delay.next, nullptr, 0.0f,
+                   std::max(1.0f, plot_delay.max() * 1.2f), ImVec2(pw, ph));
+  std::snprintf(
+      label, sizeof label, "force on the hand (N), last 10 s: now %.2f",
+      plot_force.v[static_cast<size_t>((plot_force.next + kPlotPoints - 1) % kPlotPoints)]);
+  ImGui::TextUnformatted(label);
+  ImGui::PlotLines("##force", plot_force.v.data(), kPlotPoints, plot_force.next, nullptr, 0.0f,
+                   std::max(1.0f, plot_force.max() * 1.2f), ImVec2(pw, ph));
+  ImGui::End();
+}
+
+OperatorWindow::OperatorWindow(MasterEngine& engine, const Profile& profile, PointerStylus* stylus,
+                               const WindowOptions& options)
+    : impl_(std::make_unique<Impl>(engine, profile, stylus, options)) {
+  try {
+    impl_->open();
+  } catch (...) {
+    impl_->close();
+    throw;
+  }
+  layout_ = computeLayout(options.width, options.height, profile.video.width, profile.video.height);
+}
+
+OperatorWindow::~OperatorWindow() {
+  impl_->close();
+}
+
+void OperatorWindow::setStatus(const MasterStatus& status) {
+  impl_->status = status;
+  impl_->have_status = true;
+}
+
+void OperatorWindow::requestScreenshot(const std::string& path) {
+  impl_->screenshot_path = path;
+  screenshot_written_ = false;
+}
+
+void OperatorWindow::screenPosition(int& x, int& y) const {
+  glfwGetWindowPos(impl_->window, &x, &y);
+}
+
+const JointVector& OperatorWindow::shownJointsDeg() const noexcept {
+  return impl_->q_shown_deg;
+}
+
+bool OperatorWindow::frame() {
+  Impl& m = *impl_;
+  glfwPollEvents();
+  if (glfwWindowShouldClose(m.window)) return false;
+  const int64_t t0 = nowNs();
+  DisplayFeed& feed = m.engine.display();
+
+  // Newest camera frame (the render stage's exchange): uploaded once, shown until a newer one.
+  if (video::FrameExchange* x = feed.video()) {
+    if (const video::RgbFrame* f = x->take()) {
+      m.uploadFrame(*f);
+      shown_ = f;
+      m.pending_capture_ns = f->captureNs();
+      ++m.video_frames_shown;
+    }
+  }
+  // The VR arm at the displayed hand pose (IK seeded with the last), the real arm as reported.
+  Pose hand;
+  const bool have_hand = feed.shown_hand.read(hand);
+  if (have_hand) {
+    JointVector q;
+    if (m.kin.inverse(hand, m.q_shown, q)) m.q_shown = q;
+    m.q_shown_deg = m.q_shown * kRadToDeg;
+  }
+  net::ArmStateMsg real;
+  m.have_real = feed.arm_state.read(real);
+  if (m.have_real) m.q_real_deg = real.q * kRadToDeg;
+  HapticLive live;
+  (void)feed.haptic.read(live);  // zeros until the first FT sample
+  m.plot_delay.push(static_cast<float>(live.ft_delay_ms));
+  m.plot_force.push(static_cast<float>(live.force_device_N.norm()));
+
+  int fb_w = 0;
+  int fb_h = 0;
+  glfwGetFramebufferSize(m.window, &fb_w, &fb_h);
+  int win_w = 0;
+  int win_h = 0;
+  glfwGetWindowSize(m.window, &win_w, &win_h);
+  layout_ = computeLayout(win_w, win_h, m.tex_w > 0 ? m.tex_w : m.profile.video.width,
+                          m.tex_h > 0 ? m.tex_h : m.profile.video.height);
+
+  ImGui_ImplOpenGL3_NewFrame();
+  ImGui_ImplGlfw_NewFrame();
+  ImGui::NewFrame();
+  m.handleInput();
+  m.drawPanels(layout_);
+  ImGui::Render();
+
+  // No whole-window clear: the video, the scene and the panels' strip cover the window; only the
+  // video area's margins and the strip are cleared.
+  glViewport(0, 0, fb_w, fb_h);
+  m.drawVideo(layout_, fb_h, win_w, win_h);
+  glEnable(GL_SCISSOR_TEST);
+  glScissor(0, 0, fb_w,
+            static_cast<int>(std::lround((win_h - layout_.joints.y) *
+                                         (win_h > 0 ? double(fb_h) / win_h : 1.0))));
+  glClearColor(0.06f, 0.06f, 0.06f, 1.0f);
+  glClear(GL_COLOR_BUFFER_BIT);
+  glDisable(GL_SCISSOR_TEST);
+  SceneView sv;
+  sv.arm_joints = m.kin.jointPositions(m.q_shown);
+  if (m.have_real) {
+    sv.show_real = true;
+    sv.real_joints = m.kin.jointPositions(real.q);
+  }
+  Pose target;
+  if (feed.hand_target.read(target)) {
+    sv.show_target = true;
+    sv.target = target.p;
+  }
+  // The contact: where the displayed tool point meets the cell, with the measured force.
+  const Vec3 tip = sv.arm_joints[5];
+  Contact contact;
+  if (sphereContact(m.cell, tip, kContactShowM + m.profile.fts.tip_radius_m, contact) ||
+      live.ft_force_base_N.norm() > 0.05) {
+    sv.show_contact = true;
+    sv.contact_point = contact.box >= 0 ? contact.point_base : tip;
+    sv.force_N = live.ft_force_base_N;
+  }
+  sv.busy = m.have_status && m.status.sync.busy;
+  // The scene's rectangle in framebuffer pixels, GL's origin bottom left.
+  const double sx = win_w > 0 ? static_cast<double>(fb_w) / win_w : 1.0;
+  const double sy = win_h > 0 ? static_cast<double>(fb_h) / win_h : 1.0;
+  const Rect& r = layout_.scene;
+  m.scene->draw(sv, m.view, static_cast<int>(r.x * sx), static_cast<int>((win_h - r.y - r.h) * sy),
+                static_cast<int>(r.w * sx), static_cast<int>(r.h * sy));
+  ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
+
+  if (capture_requested_ || !m.screenshot_path.empty()) {
+    capture_.resize(static_cast<size_t>(fb_w) * fb_h * 3);
+    std::vector<uint8_t> up(capture_.size());
+    glPixelStorei(GL_PACK_ALIGNMENT, 1);
+    glReadBuffer(GL_BACK);
+    glReadPixels(0, 0, fb_w, fb_h, GL_RGB, GL_UNSIGNED_BYTE, up.data());
+    const size_t row = static_cast<size_t>(fb_w) * 3;
+    for (int y = 0; y < fb_h; ++y)
+      std::copy_n(up.data() + static_cast<size_t>(fb_h - 1 - y) * row, row,
+                  capture_.data() + static_cast<size_t>(y) * row);
+    capture_requested_ = false;
+    if (!m.screenshot_path.empty()) {
+      const std::string path = std::move(m.screenshot_path);
+      m.screenshot_path.clear();
+      writePng(path, fb_w, fb_h, capture_);
+      screenshot_written_ = true;
+    }
+  }
+  glfwSwapBuffers(m.window);
+  const int64_t t_swap = nowNs();
+  m.draw_ns.record(t_swap - t0);
+  if (m.last_swap_ns) m.frame_interval_ns.record(t_swap - m.last_swap_ns);
+  m.last_swap_ns = t_swap;
+  ++m.frames;
+  // Capture (slave clock, translated with the clock offset) to the swap that first showed it.
+  if (m.pending_capture_ns && m.have_status && m.status.clock_synced) {
+    m.video_to_screen_ns.record(
+        t_swap - (m.pending_capture_ns - static_cast<int64_t>(m.status.clock_offset_ms * 1e6)));
+  }
+  m.pending_capture_ns = 0;
+
+  // Pacing: frames on a fixed schedule; a late frame starts the schedule again from now.
+  if (m.options.fps > 0) {
+    const int64_t period = static_cast<int64_t>(1e9 / m.options.fps);
+    m.next_frame_ns = m.next_frame_ns ? m.next_frame_ns + period : t_swap + period;
+    const int64_t now = nowNs();
+    if (m.next_frame_ns > now) {
+      std::this_thread::sleep_for(std::chrono::nanoseconds(m.next_frame_ns - now));
+    } else {
+      m.next_frame_ns = now;
+    }
+  }
+  return true;
+}
+
+nlohmann::json OperatorWindow::metrics() const {
+  const Impl& m = *impl_;
+  const HistogramSnapshot iv = m.frame_interval_ns.snapshot();
+  const double p50 = iv.percentile(50);
+  return {
+      {"frames", m.frames},
+      {"fps_median", p50 > 0 ? 1e9 / p50 : 0.0},
+      {"fps_target", m.options.fps},
+      {"frame_interval_ms", histogramJson(iv, 1e6)},
+      {"draw_ms", histogramJson(m.draw_ns.snapshot(), 1e6)},
+      {"video_frames_shown", m.video_frames_shown},
+      {"video_to_screen_ms", histogramJson(m.video_to_screen_ns.snapshot(), 1e6)},
+      {"camera_clicks", m.camera_clicks},
+      {"width", m.options.width},
+      {"height", m.options.height},
+      {"renderer", m.renderer},
+  };
+}
+
+}  // namespace tele::gui
