@@ -216,6 +216,16 @@ int main(int argc, char** argv) {
                 << " ms, p99 " << fixed(m["video_latency_ms"]["p99"], 2) << "; decode mean "
                 << fixed(m["decode_ms"]["mean"], 2) << " ms\n";
     }
+    if (m.contains("window")) {
+      const auto& w = m["window"];
+      std::cout << "Window " << w["width"] << "x" << w["height"] << ": " << w["frames"]
+                << " frames, " << fixed(w["fps_median"], 1) << " fps median (target "
+                << fixed(w["fps_target"], 0) << "), draw p50 " << fixed(w["draw_ms"]["p50"], 2)
+                << " ms; " << w["video_frames_shown"]
+                << " camera frames shown, capture to screen p50 "
+                << fixed(w["video_to_screen_ms"]["p50"], 1) << " ms; "
+                << w["renderer"].get<std::string>() << "\n";
+    }
     const auto& sy = m["sync"];
     std::cout << "VR sync " << sy["mode"].get<std::string>() << ": " << sy["motions_completed"]
               << " motions completed; VR vs real hand discrepancy p95 "

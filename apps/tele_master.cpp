@@ -144,7 +144,7 @@ int main(int argc, char** argv) {
       engine.enableDisplay();
       win = std::make_unique<tele::gui::OperatorWindow>(
           engine, p, pointer ? &stylus : nullptr,
-          tele::gui::WindowOptions{1920, 1080, window.fps, "tele master: " + p.profile.name, true});
+          tele::gui::WindowOptions{1920, 1080, window.fps, "tele master: " + p.profile.name});
     }
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;

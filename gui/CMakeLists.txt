@@ -3,7 +3,7 @@ find_package(glfw3 3.3 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(EPOXY REQUIRED IMPORTED_TARGET epoxy)
 pkg_check_modules(IMGUI REQUIRED IMPORTED_TARGET imgui)
-pkg_check_modules(STB REQUIRED IMPORTED_TARGET stb)
+pkg_check_modules(STB REQUIRED IMPORTED_TARGET GLOBAL stb)  # GLOBAL: tests read PNGs with it
 
 # The 3D view of the arm and the work cell (OpenGL 3.3 core through libepoxy).
 add_library(tele_gui_scene STATIC

@@ -9,6 +9,9 @@ packages=(
   libboost-dev libasio-dev libspdlog-dev libfmt-dev
   doctest-dev libtomlplusplus-dev nlohmann-json3-dev libcli11-dev libbenchmark-dev
   clang-format clang-tidy
+  # The operator window (gui/) and its tests under Xvfb with Mesa's software renderer.
+  libglfw3-dev libepoxy-dev libimgui-dev libstb-dev libxtst-dev
+  xvfb xauth libgl1-mesa-dri
 )
 
 missing=()

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <map>
 #include <thread>
 
 #include "tele/core/clock.hpp"
@@ -136,6 +137,7 @@ struct OperatorWindow::Impl {
   uint64_t frames = 0;
   uint64_t video_frames_shown = 0;
   uint64_t camera_clicks = 0;
+  std::map<std::string, Rect> button_rects;  // where each camera button was drawn last
   Histogram frame_interval_ns;
   Histogram draw_ns;
   Histogram video_to_screen_ns;
@@ -144,9 +146,17 @@ struct OperatorWindow::Impl {
 
   void open();
   void close() noexcept;
-  void handleInput();
+  // Window size in screen coordinates and in framebuffer pixels, this frame.
+  int win_w = 0;
+  int win_h = 0;
+  int fb_w = 0;
+  int fb_h = 0;
+  // `r` (window coordinates, origin top left) in framebuffer pixels, origin bottom left.
+  [[nodiscard]] Rect toGl(const Rect& r) const noexcept;
+  void handleInput(const WindowLayout& l);
   void uploadFrame(const video::RgbFrame& f);
-  void drawVideo(const WindowLayout& l, int fb_h, int win_w, int win_h);
+  void clear(const Rect& r, float grey);
+  void drawVideo(const WindowLayout& l);
   void drawPanels(const WindowLayout& l);
   void cameraButton(const char* label, net::CameraControlMsg c, const ImVec2& size);
 };
@@ -162,7 +172,6 @@ void OperatorWindow::Impl::open() {
   glfwWindowHint(GLFW_CONTEXT_VERSION_MINOR, 3);
   glfwWindowHint(GLFW_OPENGL_PROFILE, GLFW_OPENGL_CORE_PROFILE);
   glfwWindowHint(GLFW_OPENGL_FORWARD_COMPAT, GLFW_TRUE);
-  glfwWindowHint(GLFW_VISIBLE, options.visible ? GLFW_TRUE : GLFW_FALSE);
   window = glfwCreateWindow(options.width, options.height, options.title.c_str(), nullptr, nullptr);
   if (!window) {
     glfwTerminate();
@@ -186,11 +195,7 @@ void OperatorWindow::Impl::open() {
   scene = std::make_unique<SceneRenderer>(ArmGeometry{}, cell);
   glGenTextures(1, &texture);
   glBindTexture(GL_TEXTURE_2D, texture);
-  // Nearest: at 1:1 every screen pixel is exactly one decoded pixel.
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MAG_FILTER, GL_NEAREST);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_S, GL_CLAMP_TO_EDGE);
-  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_WRAP_T, GL_CLAMP_TO_EDGE);
+  glTexParameteri(GL_TEXTURE_2D, GL_TEXTURE_MIN_FILTER, GL_NEAREST);  // no mipmaps
   glGenFramebuffers(1, &video_fbo);
 }
 
@@ -209,13 +214,8 @@ void OperatorWindow::Impl::close() noexcept {
 }
 
 // Mouse and keyboard: the 3D view's drags move the hand (pointer stylus) or orbit the view.
-void OperatorWindow::Impl::handleInput() {
+void OperatorWindow::Impl::handleInput(const WindowLayout& l) {
   const ImGuiIO& io = ImGui::GetIO();
-  WindowLayout l;
-  int w = 0;
-  int h = 0;
-  glfwGetWindowSize(window, &w, &h);
-  l = computeLayout(w, h, tex_w, tex_h);
   const bool in_scene = l.scene.contains(io.MousePos.x, io.MousePos.y) && !io.WantCaptureMouse;
   const ImVec2 d = io.MouseDelta;
   if (in_scene && ImGui::IsMouseDown(ImGuiMouseButton_Right)) {
@@ -284,39 +284,37 @@ void OperatorWindow::Impl::uploadFrame(const video::RgbFrame& f) {
   }
 }
 
-// The camera frame goes to the window by a blit (a copy, flipped: its first row is the top), not
-// a blended quad; the rest of the video area is cleared.
-void OperatorWindow::Impl::drawVideo(const WindowLayout& l, int fb_h, int win_w, int win_h) {
-  int fb_w = 0;
-  glfwGetFramebufferSize(window, &fb_w, &fb_h);
+Rect OperatorWindow::Impl::toGl(const Rect& r) const noexcept {
   const double sx = win_w > 0 ? static_cast<double>(fb_w) / win_w : 1.0;
   const double sy = win_h > 0 ? static_cast<double>(fb_h) / win_h : 1.0;
-  auto glRect = [&](const Rect& r, int& x0, int& y0, int& x1, int& y1) {
-    x0 = static_cast<int>(std::lround(r.x * sx));
-    x1 = static_cast<int>(std::lround((r.x + r.w) * sx));
-    y0 = fb_h - static_cast<int>(std::lround((r.y + r.h) * sy));
-    y1 = fb_h - static_cast<int>(std::lround(r.y * sy));
-  };
-  int x0 = 0;
-  int y0 = 0;
-  int x1 = 0;
-  int y1 = 0;
+  const int x0 = static_cast<int>(std::lround(r.x * sx));
+  const int x1 = static_cast<int>(std::lround((r.x + r.w) * sx));
+  const int y0 = fb_h - static_cast<int>(std::lround((r.y + r.h) * sy));
+  const int y1 = fb_h - static_cast<int>(std::lround(r.y * sy));
+  return Rect{x0, y0, x1 - x0, y1 - y0};
+}
+
+void OperatorWindow::Impl::clear(const Rect& r, float grey) {
+  const Rect g = toGl(r);
+  glEnable(GL_SCISSOR_TEST);
+  glScissor(g.x, g.y, g.w, g.h);
+  glClearColor(grey, grey, grey, 1.0f);
+  glClear(GL_COLOR_BUFFER_BIT);
+  glDisable(GL_SCISSOR_TEST);
+}
+
+// The camera frame goes to the window by a blit (a copy, flipped: its first row is the top), not
+// a blended quad; the rest of the video area is cleared.
+void OperatorWindow::Impl::drawVideo(const WindowLayout& l) {
   const bool covered = tex_w > 0 && l.video.x == l.video_area.x && l.video.y == l.video_area.y &&
                        l.video.w == l.video_area.w && l.video.h == l.video_area.h;
-  if (!covered) {
-    glRect(l.video_area, x0, y0, x1, y1);
-    glEnable(GL_SCISSOR_TEST);
-    glScissor(x0, y0, x1 - x0, y1 - y0);
-    glClearColor(0.06f, 0.07f, 0.09f, 1.0f);
-    glClear(GL_COLOR_BUFFER_BIT);
-    glDisable(GL_SCISSOR_TEST);
-  }
+  if (!covered) clear(l.video_area, 0.07f);
   if (tex_w == 0) return;
-  glRect(l.video, x0, y0, x1, y1);
+  const Rect g = toGl(l.video);
   glBindFramebuffer(GL_READ_FRAMEBUFFER, video_fbo);
   glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
-  const bool one_to_one = x1 - x0 == tex_w && y1 - y0 == tex_h;
-  glBlitFramebuffer(0, 0, tex_w, tex_h, x0, y1, x1, y0, GL_COLOR_BUFFER_BIT,
+  const bool one_to_one = g.w == tex_w && g.h == tex_h;
+  glBlitFramebuffer(0, 0, tex_w, tex_h, g.x, g.y + g.h, g.x + g.w, g.y, GL_COLOR_BUFFER_BIT,
                     one_to_one ? GL_NEAREST : GL_LINEAR);
   glBindFramebuffer(GL_READ_FRAMEBUFFER, 0);
 }
@@ -327,6 +325,10 @@ void OperatorWindow::Impl::cameraButton(const char* label, net::CameraControlMsg
     ++camera_clicks;
     (void)engine.sendCameraControl(c);
   }
+  const ImVec2 lo = ImGui::GetItemRectMin();
+  const ImVec2 hi = ImGui::GetItemRectMax();
+  button_rects[label] = Rect{static_cast<int>(lo.x), static_cast<int>(lo.y),
+                             static_cast<int>(hi.x - lo.x), static_cast<int>(hi.y - lo.y)};
 }
 
 void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
@@ -503,6 +505,11 @@ void OperatorWindow::screenPosition(int& x, int& y) const {
   glfwGetWindowPos(impl_->window, &x, &y);
 }
 
+Rect OperatorWindow::buttonRect(const std::string& label) const {
+  const auto it = impl_->button_rects.find(label);
+  return it == impl_->button_rects.end() ? Rect{} : it->second;
+}
+
 const JointVector& OperatorWindow::shownJointsDeg() const noexcept {
   return impl_->q_shown_deg;
 }
@@ -539,33 +546,23 @@ bool OperatorWindow::frame() {
   m.plot_delay.push(static_cast<float>(live.ft_delay_ms));
   m.plot_force.push(static_cast<float>(live.force_device_N.norm()));
 
-  int fb_w = 0;
-  int fb_h = 0;
-  glfwGetFramebufferSize(m.window, &fb_w, &fb_h);
-  int win_w = 0;
-  int win_h = 0;
-  glfwGetWindowSize(m.window, &win_w, &win_h);
-  layout_ = computeLayout(win_w, win_h, m.tex_w > 0 ? m.tex_w : m.profile.video.width,
+  glfwGetFramebufferSize(m.window, &m.fb_w, &m.fb_h);
+  glfwGetWindowSize(m.window, &m.win_w, &m.win_h);
+  layout_ = computeLayout(m.win_w, m.win_h, m.tex_w > 0 ? m.tex_w : m.profile.video.width,
                           m.tex_h > 0 ? m.tex_h : m.profile.video.height);
 
   ImGui_ImplOpenGL3_NewFrame();
   ImGui_ImplGlfw_NewFrame();
   ImGui::NewFrame();
-  m.handleInput();
+  m.handleInput(layout_);
   m.drawPanels(layout_);
   ImGui::Render();
 
   // No whole-window clear: the video, the scene and the panels' strip cover the window; only the
   // video area's margins and the strip are cleared.
-  glViewport(0, 0, fb_w, fb_h);
-  m.drawVideo(layout_, fb_h, win_w, win_h);
-  glEnable(GL_SCISSOR_TEST);
-  glScissor(0, 0, fb_w,
-            static_cast<int>(std::lround((win_h - layout_.joints.y) *
-                                         (win_h > 0 ? double(fb_h) / win_h : 1.0))));
-  glClearColor(0.06f, 0.06f, 0.06f, 1.0f);
-  glClear(GL_COLOR_BUFFER_BIT);
-  glDisable(GL_SCISSOR_TEST);
+  glViewport(0, 0, m.fb_w, m.fb_h);
+  m.drawVideo(layout_);
+  m.clear(Rect{0, layout_.joints.y, m.win_w, m.win_h - layout_.joints.y}, 0.06f);
   SceneView sv;
   sv.arm_joints = m.kin.jointPositions(m.q_shown);
   if (m.have_real) {
@@ -587,15 +584,13 @@ bool OperatorWindow::frame() {
     sv.force_N = live.ft_force_base_N;
   }
   sv.busy = m.have_status && m.status.sync.busy;
-  // The scene's rectangle in framebuffer pixels, GL's origin bottom left.
-  const double sx = win_w > 0 ? static_cast<double>(fb_w) / win_w : 1.0;
-  const double sy = win_h > 0 ? static_cast<double>(fb_h) / win_h : 1.0;
-  const Rect& r = layout_.scene;
-  m.scene->draw(sv, m.view, static_cast<int>(r.x * sx), static_cast<int>((win_h - r.y - r.h) * sy),
-                static_cast<int>(r.w * sx), static_cast<int>(r.h * sy));
+  const Rect g = m.toGl(layout_.scene);
+  m.scene->draw(sv, m.view, g.x, g.y, g.w, g.h);
   ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());
 
   if (capture_requested_ || !m.screenshot_path.empty()) {
+    const int fb_w = m.fb_w;
+    const int fb_h = m.fb_h;
     capture_.resize(static_cast<size_t>(fb_w) * fb_h * 3);
     std::vector<uint8_t> up(capture_.size());
     glPixelStorei(GL_PACK_ALIGNMENT, 1);

@@ -1,11 +1,13 @@
 #include <doctest/doctest.h>
 
+#include <atomic>
 #include <bit>
 #include <random>
 #include <thread>
 
 #include "rt_guard.hpp"
 #include "tele/core/clock.hpp"
+#include "tele/core/error.hpp"
 #include "tele/engine/master_engine.hpp"
 #include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
@@ -26,8 +28,10 @@ Profile directProfile(std::vector<std::string> extra = {}) {
 }
 
 // Master and slave in this process, joined directly over loopback.
+// With `display`, the master's render stage hands its frames to the display feed (as for the
+// operator window) instead of composing them.
 struct Session {
-  explicit Session(const Profile& p)
+  explicit Session(const Profile& p, bool display = false)
       : profile(p), slave_dev(p), slave(p, slave_dev.mirrored, slave_dev.fts, &slave_dev.camera) {
     slave.start();
     profile.net.slave_control_port = slave.controlPort();
@@ -35,6 +39,7 @@ struct Session {
     master_dev = std::make_unique<SimMasterDevices>(profile);
     master = std::make_unique<MasterEngine>(profile, master_dev->op);
     master_dev->op.watch(&master->operatorView());
+    if (display) master->enableDisplay();
     master->start();
   }
   void stop() {
@@ -88,22 +93,41 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
   }
   // In single mode only the servo steps are real-time sections; the guard checks them too. Each
   // sync mode runs its own path through the haptic gate and the render stage's display.
-  const std::pair<const char*, const char*> configs[] = {
-      {"multi", "predictive"}, {"single", "predictive"}, {"multi", "blocking"}, {"multi", "off"}};
-  for (const auto& [mode, sync] : configs) {
+  // With a display (the operator window's path) the render stage publishes each frame to it; a
+  // thread stands in for the window and takes them.
+  struct Config {
+    const char* mode;
+    const char* sync;
+    bool display;
+  };
+  const Config configs[] = {{"multi", "predictive", false}, {"single", "predictive", false},
+                            {"multi", "blocking", false},   {"multi", "off", false},
+                            {"multi", "predictive", true},  {"single", "predictive", true}};
+  for (const auto& [mode, sync, display] : configs) {
     CAPTURE(mode);
     CAPTURE(sync);
+    CAPTURE(display);
     test::rtGuardReset();
     Session s(
         directProfile({"log.level=off", std::string("threading.mode=") + mode,
                        std::string("slave.threading.mode=") + mode, "video.fps=15",
-                       "video.width=640", "video.height=480", std::string("sync.mode=") + sync}));
+                       "video.width=640", "video.height=480", std::string("sync.mode=") + sync}),
+        display);
+    std::atomic<bool> window_open{display};
+    std::thread window([&] {
+      while (window_open.load()) {
+        (void)s.master->display().video()->take();
+        std::this_thread::sleep_for(std::chrono::milliseconds(16));
+      }
+    });
     REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
     REQUIRE(waitFor([&] { return s.master->status().frames_decoded > 10; }, 20.0));
     if (std::string(sync) == "blocking") {
       REQUIRE(waitFor([&] { return s.master->status().sync.motions_completed >= 2; }, 20.0));
     }
     const test::RtGuardCounts c = test::rtGuardCounts();
+    window_open.store(false);
+    window.join();
     s.stop();
     CHECK(c.alloc == 0);
     CHECK(c.dealloc == 0);
@@ -115,7 +139,54 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     const auto m = s.master->metrics();
     CHECK(m["haptic_ticks"].get<uint64_t>() > 1000);
     CHECK(m["frames_composed"].get<uint64_t>() > 5);
+    if (display) CHECK(m["video"]["display"]["taken"].get<uint64_t>() > 5);
   }
+}
+
+TEST_CASE("with a display the render stage hands over frames, and the feed carries the state") {
+  Session s(directProfile({"video.fps=20", "video.width=320", "video.height=240"}), true);
+  CHECK_THROWS_AS(s.master->enableDisplay(), Error);  // only before start()
+  DisplayFeed& feed = s.master->display();
+  REQUIRE(feed.video() != nullptr);
+  uint64_t taken = 0;
+  uint64_t last_seq = 0;
+  bool in_order = true;
+  REQUIRE(waitFor(
+      [&] {
+        if (const video::RgbFrame* f = feed.video()->take()) {
+          CHECK(f->width() == 320);
+          CHECK(f->height() == 240);
+          in_order = in_order && f->sequence() > last_seq;
+          last_seq = f->sequence();
+          ++taken;
+        }
+        return taken >= 10;
+      },
+      20.0));
+  CHECK(in_order);
+  // The VR arm's displayed hand, the commanded target, the real arm and the haptic loop.
+  Pose shown;
+  Pose target;
+  net::ArmStateMsg arm;
+  HapticLive live;
+  CHECK(feed.shown_hand.read(shown));
+  CHECK(feed.hand_target.read(target));
+  CHECK(feed.arm_state.read(arm));
+  CHECK(arm.q.allFinite());
+  CHECK(feed.haptic.read(live));
+  CHECK(live.samples > 0);
+  CHECK(live.ft_delay_ms > 0.0);
+  CHECK(live.ft_delay_ms < 50.0);                      // direct loopback
+  CHECK((shown.p - arm.X_base_hand.p).norm() < 0.05);  // the display follows the real arm
+  s.stop();
+  const auto v = s.master->metrics()["video"];
+  CHECK(v["display"]["enabled"] == true);
+  CHECK(v["display"]["taken"] == taken);
+  // Every frame published was taken or superseded, and superseded ones count as dropped.
+  CHECK(v["display"]["published"].get<uint64_t>() ==
+        v["display"]["taken"].get<uint64_t>() + v["display"]["superseded"].get<uint64_t>());
+  CHECK(v["dropped"]["superseded_before_display"] == v["display"]["superseded"]);
+  CHECK(v["frames_composed"] == v["display"]["published"]);
 }
 
 TEST_CASE("each threading mode delivers the force and the video") {

@@ -9,6 +9,7 @@
 #include <asio/io_context.hpp>
 #include <cstdint>
 #include <cstdio>
+#include <set>
 #include <string>
 
 #include "tele/net/udp_channel.hpp"
@@ -32,13 +33,19 @@ inline RunResult run(const std::string& cmd) {
   return r;
 }
 
-// A UDP port that was free a moment ago (bind to 0, read, close).
+// A UDP port that was free a moment ago (bind to 0, read, close), and not one this process
+// was given before: two calls in a row may otherwise get the same port back.
 inline uint16_t freePort() {
-  asio::io_context io;
-  net::UdpChannel ch(io, "127.0.0.1", 0, "probe");
-  const uint16_t port = ch.localPort();
-  ch.close();
-  return port;
+  static std::set<uint16_t> given;
+  for (int attempt = 0; attempt < 1000; ++attempt) {
+    asio::io_context io;
+    net::UdpChannel ch(io, "127.0.0.1", 0, "probe");
+    const uint16_t port = ch.localPort();
+    ch.close();
+    if (given.insert(port).second) return port;
+  }
+  FAIL("no fresh free UDP port in 1000 tries");
+  return 0;
 }
 
 }  // namespace tele::test

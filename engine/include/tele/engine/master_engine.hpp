@@ -14,7 +14,9 @@
 //   video-rx Asio on the video socket: reassembles frames, queues them for the decoder.
 //   decode   decodes the newest queued JPEG into a preallocated frame pool; asleep when idle.
 //   render   periodic at video.render_hz: the VR arm's displayed pose (VrSync, sync.mode), then
-//            the newest frame composed with the VR arm view; runs with video off too.
+//            the newest frame composed with the VR arm view (headless), or handed to a display
+//            (enableDisplay(): the operator window reads display() on its own thread); runs
+//            with video off too.
 //   rt-log   drains the haptic thread's lock-free log ring.
 // That is threading.mode = "multi". With "single", one thread (at the haptic rate) does it all
 // in arrival order: receive both sockets, servo the haptic device, decode (a time slice of

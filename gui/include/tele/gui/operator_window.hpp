@@ -35,7 +35,6 @@ struct WindowOptions {
   int height = 1080;
   double fps = 60.0;  // frame pacing; 0: as fast as it can draw
   std::string title = "tele master";
-  bool visible = true;  // false: a hidden window (tests)
 };
 
 // A rectangle in window pixels, origin top left.
@@ -90,11 +89,13 @@ class OperatorWindow {
   [[nodiscard]] const std::vector<uint8_t>& capture() const noexcept { return capture_; }
 
   [[nodiscard]] const WindowLayout& layout() const noexcept { return layout_; }
-  // The window's position on the screen (for synthetic input).
+  // The window's position on the screen, and where the last frame drew the camera button
+  // `label` (empty when it did not), for synthetic input.
   void screenPosition(int& x, int& y) const;
+  [[nodiscard]] Rect buttonRect(const std::string& label) const;
   // The camera frame the last frame() showed (null before the first), unchanged until the next.
   [[nodiscard]] const video::RgbFrame* shownFrame() const noexcept { return shown_; }
-  // The joint angles (deg) the readout showed last: the VR arm's, and the real arm's.
+  // The VR arm's joint angles (deg) the readout showed last.
   [[nodiscard]] const JointVector& shownJointsDeg() const noexcept;
 
   // Frames, frame rate, frame time, camera frames shown and their capture-to-screen latency.
