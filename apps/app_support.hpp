@@ -3,6 +3,8 @@
 
 #include <CLI/CLI.hpp>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <functional>
 #include <string>
 #include <vector>
@@ -36,15 +38,35 @@ struct WindowArgs {
   double screenshot_after_s = 3.0;
   double fps = 60.0;
 
-  // Checks the combination against the run's duration (0: until stopped). Throws
-  // tele::ConfigError.
-  void check(double duration_s) const {
+  // Checks the combination against the run's duration (0: until stopped) and the profile's
+  // haptic device, that there is a display to open the window on, and makes the screenshot's
+  // directory. Throws tele::ConfigError.
+  void check(double duration_s, const std::string& device) const {
     if (gui && headless) throw ConfigError("--gui and --headless exclude each other");
+    if (device == "pointer" && !gui) {
+      throw ConfigError("master.device = \"pointer\" is the mouse in the window: add --gui");
+    }
     if (!screenshot.empty() && !gui) throw ConfigError("--screenshot needs the window (--gui)");
     if (!screenshot.empty() && duration_s > 0 && screenshot_after_s >= duration_s) {
       throw ConfigError("--screenshot-after " + std::to_string(screenshot_after_s) +
                         " s is not before the end of the run (--duration " +
                         std::to_string(duration_s) + " s)");
+    }
+    if (!screenshot.empty()) {
+      // Its directory is made now, as tele-demo makes --metrics-dir, so a bad path stops the
+      // run before it starts rather than when the screenshot is due.
+      const std::filesystem::path dir = std::filesystem::absolute(screenshot).parent_path();
+      std::error_code ec;
+      std::filesystem::create_directories(dir, ec);
+      if (!std::filesystem::is_directory(dir)) {
+        throw ConfigError("--screenshot " + screenshot + ": cannot make the directory " +
+                          dir.string());
+      }
+    }
+    if (gui && !std::getenv("DISPLAY")) {
+      throw ConfigError(
+          "--gui needs an X display and DISPLAY is not set (on a machine without one: "
+          "xvfb-run -a -s \"-screen 0 1920x1080x24\" ...)");
     }
   }
   // The same options as arguments, for a child tele-master.
@@ -69,8 +91,14 @@ inline void addWindowOptions(CLI::App& app, WindowArgs& w) {
                  "Seconds after start at which --screenshot is taken")
       ->check(CLI::Range(0.0, 86400.0))
       ->capture_default_str();
-  app.add_option("--window-fps", w.fps, "The window's frame rate (0: as fast as it draws)")
-      ->check(CLI::Range(0.0, 1000.0))
+  app.add_option("--window-fps", w.fps, "The window's frame rate, 1..1000 (0: as fast as it draws)")
+      ->check(CLI::Validator(
+          [](const std::string& v) {
+            const double f = std::strtod(v.c_str(), nullptr);
+            return f == 0.0 || (f >= 1.0 && f <= 1000.0) ? std::string()
+                                                         : "must be 0 or in 1..1000";
+          },
+          ""))
       ->capture_default_str();
 }
 

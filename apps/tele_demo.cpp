@@ -4,7 +4,6 @@
 // from their metrics files.
 #include <unistd.h>
 
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -73,12 +72,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (args.duration_s <= 0) throw tele::ConfigError("--duration must be positive for tele-demo");
-    window.check(args.duration_s);
-    if (window.gui && !std::getenv("DISPLAY")) {
-      throw tele::ConfigError(
-          "--gui needs an X display and DISPLAY is not set (on a machine without one: "
-          "xvfb-run -a -s \"-screen 0 1920x1080x24\" tele-demo --gui ...)");
-    }
+    window.check(args.duration_s, p.master.device);
     fs::create_directories(dir);
     const fs::path bin = fs::read_symlink("/proc/self/exe").parent_path();
     std::vector<std::string> common = {"--profile", args.profile};

@@ -70,9 +70,10 @@ void printStatus(double t, const tele::MasterStatus& s) {
 }
 
 // The window's loop on the main thread until it is closed, the duration has passed or a signal
-// came: the engine's status every half second for the indicators (and every `status_period_s`
-// on stdout), the screenshot when due.
-void runWindow(tele::gui::OperatorWindow& w, tele::MasterEngine& engine, tele::StopSignals& stop,
+// came: the engine's status every half second for the indicators, printed every
+// `status_period_s` (so a printed line's FT percentiles cover the last half second), and the
+// screenshot when due. False when a screenshot was asked for and not written.
+bool runWindow(tele::gui::OperatorWindow& w, tele::MasterEngine& engine, tele::StopSignals& stop,
                double duration_s, double status_period_s, const tele::app::WindowArgs& args) {
   const int64_t t0 = tele::nowNs();
   double next_status = 0.5;
@@ -85,10 +86,10 @@ void runWindow(tele::gui::OperatorWindow& w, tele::MasterEngine& engine, tele::S
     if (t >= next_status) {
       const tele::MasterStatus s = engine.status();
       w.setStatus(s);
-      next_status += 0.5;
+      next_status = t + 0.5;
       if (status_period_s > 0 && t >= next_print) {
         printStatus(t, s);
-        next_print += status_period_s;
+        next_print = t + status_period_s;
       }
     }
     if (shot_due && t >= args.screenshot_after_s) {
@@ -97,11 +98,20 @@ void runWindow(tele::gui::OperatorWindow& w, tele::MasterEngine& engine, tele::S
       shot_in_flight = true;
     }
     if (!w.frame()) break;
-    if (shot_in_flight && w.screenshotWritten()) {
-      std::cout << "tele-master: screenshot " << args.screenshot << std::endl;
+    if (shot_in_flight && (w.screenshotWritten() || !w.screenshotError().empty())) {
       shot_in_flight = false;
+      if (w.screenshotWritten()) {
+        std::cout << "tele-master: screenshot " << args.screenshot << std::endl;
+      } else {
+        std::cerr << "tele-master: " << w.screenshotError() << std::endl;
+      }
     }
   }
+  if (shot_due || shot_in_flight) {
+    std::cerr << "tele-master: the session ended before the screenshot (--screenshot-after "
+              << args.screenshot_after_s << " s)" << std::endl;
+  }
+  return args.screenshot.empty() || w.screenshotWritten();
 }
 
 }  // namespace
@@ -127,11 +137,8 @@ int main(int argc, char** argv) {
       std::cout << tele::dumpProfile(p);
       return 0;
     }
-    window.check(args.duration_s);
+    window.check(args.duration_s, p.master.device);
     const bool pointer = p.master.device == "pointer";
-    if (pointer && !window.gui) {
-      throw tele::ConfigError("master.device = \"pointer\" is the mouse in the window: add --gui");
-    }
     tele::configureLogging(p, "master");
     tele::SimMasterDevices dev(p);
     tele::PointerStylus stylus(tele::PointerStylusParams{0.12, p.master.max_force_N});
@@ -154,8 +161,9 @@ int main(int argc, char** argv) {
       reader = std::jthread([&](std::stop_token st) { readCameraCommands(engine, st); });
     }
     using tele::app::fixed;
+    bool ok = true;
     if (win) {
-      runWindow(*win, engine, stop, args.duration_s, status_period_s, window);
+      ok = runWindow(*win, engine, stop, args.duration_s, status_period_s, window);
     } else {
       tele::app::runUntilStopped(stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0,
                                  [&](double t) {
@@ -168,9 +176,11 @@ int main(int argc, char** argv) {
     auto m = engine.metrics();
     if (win) m["window"] = win->metrics();
     // The simulated operator's side of the task: how long it waited for the displayed arm.
-    m["operator"] = {{"waited_s", dev.op.waitedS()},
-                     {"wait_for_arm", p.op.wait_for_arm},
-                     {"done", dev.op.done(tele::nowNs())}};
+    if (!pointer) {
+      m["operator"] = {{"waited_s", dev.op.waitedS()},
+                       {"wait_for_arm", p.op.wait_for_arm},
+                       {"done", dev.op.done(tele::nowNs())}};
+    }
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);
     if (win) {
       const auto& wm = m["window"];
@@ -193,6 +203,6 @@ int main(int argc, char** argv) {
               << fixed(sy["arrival_error_ms_p95"].get<double>(), 1) << " ms, refused "
               << sy["commands_refused"] << ", mis-operations " << sy["mis_operations"]
               << ", task time " << fixed(sy["task_time_s"].get<double>(), 2) << " s" << std::endl;
-    return 0;
+    return ok ? 0 : 1;
   });
 }

@@ -57,3 +57,9 @@ add_dependencies(tele-sync-experiment tele-demo tele-master tele-slave tele-link
 add_executable(decode_bench video/decode_bench.cpp)
 target_link_libraries(decode_bench PRIVATE tele::video tele::drivers ${TELE_TURBOJPEG_LIBRARY}
                                            benchmark::benchmark tele_options)
+
+# The operator window's frame rate beside the force path: gui and headless tele-demo sessions in
+# alternating order, each beside the bare loop; results.csv and summary.md. Needs an X display.
+add_executable(tele-window-bench window_bench.cpp)
+target_link_libraries(tele-window-bench PRIVATE tele_sweep tele_options)
+add_dependencies(tele-window-bench tele-demo tele-master tele-slave tele-link tele-bare-loop)

@@ -5,5 +5,5 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 dir=${1:-build}
 mapfile -t files < <(git ls-files 'core/*.cpp' 'threads/*.cpp' 'net/*.cpp' 'drivers/*.cpp' \
-  'video/*.cpp' 'config/*.cpp' 'engine/*.cpp' 'apps/*.cpp' 'examples/*.cpp')
+  'video/*.cpp' 'config/*.cpp' 'engine/*.cpp' 'gui/*.cpp' 'apps/*.cpp' 'examples/*.cpp')
 printf '%s\n' "${files[@]}" | xargs -P 2 -n 4 clang-tidy -p "$dir" --quiet 2>/dev/null

@@ -99,7 +99,11 @@ function(tele_add_gui_test name)
   target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
   add_test(NAME ${name} COMMAND ${TELE_XVFB_RUN} -a -s "-screen 0 1920x1080x24 -noreset"
                                 $<TARGET_FILE:${name}>)
-  set_tests_properties(${name} PROPERTIES LABELS gui ENVIRONMENT "LIBGL_ALWAYS_SOFTWARE=1")
+  # Under AddressSanitizer, Mesa's llvmpipe is not clean: LLVM 15's MCJIT frees with free() what
+  # it allocated with new, and the driver, unloaded at exit, leaves allocations LeakSanitizer can
+  # no longer attribute. Those two checks are off for the GUI tests only.
+  set_tests_properties(${name} PROPERTIES LABELS gui ENVIRONMENT
+    "LIBGL_ALWAYS_SOFTWARE=1;ASAN_OPTIONS=detect_leaks=0:alloc_dealloc_mismatch=0")
 endfunction()
 tele_add_gui_test(test_gui_scene SOURCES gui/test_scene_renderer.cpp LIBS tele::gui_scene glfw)
 tele_add_gui_test(test_gui_window

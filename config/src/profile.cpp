@@ -314,7 +314,8 @@ const std::vector<KeyDef>& schema() {
         "master.haptic_rate_hz", 100, 10000,
         [](Profile & p) -> auto& { return p.master.haptic_rate_hz; }));
     k.push_back(text(
-        "master.device", {"scripted", "pointer"}, [](Profile & p) -> auto& { return p.master.device; }));
+        "master.device", {"scripted", "pointer"},
+        [](Profile & p) -> auto& { return p.master.device; }));
     k.push_back(num(
         "master.position_scale", 0.01, 100,
         [](Profile & p) -> auto& { return p.master.position_scale; }));

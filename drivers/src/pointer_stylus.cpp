@@ -25,14 +25,4 @@ HapticSample PointerStylus::read(int64_t /*now_ns*/) noexcept {
   return last_read_;
 }
 
-void PointerStylus::writeForce(const Vec3& f_device_N, int64_t /*now_ns*/) noexcept {
-  for (int i = 0; i < 3; ++i)
-    force_[static_cast<size_t>(i)].store(f_device_N[i], std::memory_order_relaxed);
-}
-
-Vec3 PointerStylus::lastForce() const noexcept {
-  return {force_[0].load(std::memory_order_relaxed), force_[1].load(std::memory_order_relaxed),
-          force_[2].load(std::memory_order_relaxed)};
-}
-
 }  // namespace tele

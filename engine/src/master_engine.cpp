@@ -158,8 +158,8 @@ struct MasterEngine::Impl {
     // with its whole wait even when a newer one superseded it.
     if (fresh) {
       net::ClockEstimate ce;
-      HapticLive live;
-      if (clock.read(ce) && ce.valid) {
+      live.ft_delay_valid = clock.read(ce) && ce.valid;
+      if (live.ft_delay_valid) {
         for (size_t i = 0; i < taken; ++i)
           ft_delay_ns.record(t_written - (sensed_ns[i] - ce.offset_ns));
         newest_sensed_master_ns.store(newest.sample.sensed_ns - ce.offset_ns,
@@ -168,12 +168,13 @@ struct MasterEngine::Impl {
       } else {
         bump(ft_unsynced);
       }
-      live.force_device_N = f;
       live.ft_force_base_N = newest.sample.R_base_sensor * newest.sample.w_sensor.force_N;
-      live.written_ns = t_written;
-      live.samples = ++ft_rendered;
-      feed.haptic.write(live);
+      ++live.samples;
     }
+    // Every tick: the force rendered now, faded or not, for the display.
+    live.force_device_N = f;
+    live.written_ns = t_written;
+    feed.haptic.write(live);
     for (int i = 0; i < 3; ++i)
       force_N[static_cast<size_t>(i)].store(f[i], std::memory_order_relaxed);
     const double magnitude = f.norm();
@@ -401,7 +402,7 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> ft_stale_fades{0};
   std::atomic<uint64_t> reanchors{0};
   std::atomic<int64_t> newest_sensed_master_ns{0};
-  uint64_t ft_rendered = 0;
+  HapticLive live;  // what the display reads of this loop, rewritten every tick
   std::array<std::atomic<double>, 3> force_N{};
   std::atomic<double> peak_force_N{0.0};
 

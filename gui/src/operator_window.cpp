@@ -31,7 +31,8 @@ namespace tele::gui {
 namespace {
 
 constexpr double kRadToDeg = 57.29577951308232;
-constexpr int kPlotPoints = 600;                // 10 s at 60 frames/s
+constexpr int kPlotPoints = 300;  // 10 s at 30 points/s
+constexpr int64_t kPlotPeriodNs = 33'333'333;
 constexpr double kHandMetresPerPixel = 0.0005;  // a drag moves the hand 0.5 mm per pixel
 constexpr double kHandMetresPerNotch = 0.005;   // a wheel notch moves it 5 mm in depth
 constexpr double kContactShowM = 0.004;         // the contact marker shows within 4 mm of a surface
@@ -129,6 +130,9 @@ struct OperatorWindow::Impl {
   JointVector q_real_deg = JointVector::Zero();
   PlotRing plot_delay;
   PlotRing plot_force;
+  float delay_max = 0.0f;
+  float force_max = 0.0f;
+  int64_t last_plot_ns = 0;
   bool gripper = false;
 
   // Pacing and metrics.
@@ -154,6 +158,7 @@ struct OperatorWindow::Impl {
   // `r` (window coordinates, origin top left) in framebuffer pixels, origin bottom left.
   [[nodiscard]] Rect toGl(const Rect& r) const noexcept;
   void handleInput(const WindowLayout& l);
+  void pace();
   void uploadFrame(const video::RgbFrame& f);
   void clear(const Rect& r, float grey);
   void drawVideo(const WindowLayout& l);
@@ -188,6 +193,7 @@ void OperatorWindow::Impl::open() {
   // The panels' background is a scissored clear (cheap), not a blended quad per panel (a
   // software renderer pays for every blended pixel): Dear ImGui skips fully transparent fills.
   ImGui::GetStyle().Colors[ImGuiCol_WindowBg].w = 0.0f;
+  ImGui::GetStyle().AntiAliasedLines = false;  // the plots' lines: half the triangles
   imgui_glfw = ImGui_ImplGlfw_InitForOpenGL(window, true);
   imgui_gl = imgui_glfw && ImGui_ImplOpenGL3_Init("#version 330 core");
   if (!imgui_gl) throw Error("window: Dear ImGui's GLFW/OpenGL 3 back ends did not start");
@@ -478,6 +484,9 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
 OperatorWindow::OperatorWindow(MasterEngine& engine, const Profile& profile, PointerStylus* stylus,
                                const WindowOptions& options)
     : impl_(std::make_unique<Impl>(engine, profile, stylus, options)) {
+  if (profile.video.enabled && !engine.display().video()) {
+    throw Error("window: call MasterEngine::enableDisplay() before start() to show the video");
+  }
   try {
     impl_->open();
   } catch (...) {
@@ -499,6 +508,7 @@ void OperatorWindow::setStatus(const MasterStatus& status) {
 void OperatorWindow::requestScreenshot(const std::string& path) {
   impl_->screenshot_path = path;
   screenshot_written_ = false;
+  screenshot_error_.clear();
 }
 
 void OperatorWindow::screenPosition(int& x, int& y) const {
@@ -542,12 +552,25 @@ bool OperatorWindow::frame() {
   m.have_real = feed.arm_state.read(real);
   if (m.have_real) m.q_real_deg = real.q * kRadToDeg;
   HapticLive live;
-  (void)feed.haptic.read(live);  // zeros until the first FT sample
-  m.plot_delay.push(static_cast<float>(live.ft_delay_ms));
-  m.plot_force.push(static_cast<float>(live.force_device_N.norm()));
+  (void)feed.haptic.read(live);  // zeros until the haptic loop's first tick
+  // A plot point every 1/30 s: the largest value the frames since the last point saw.
+  if (live.ft_delay_valid)
+    m.delay_max = std::max(m.delay_max, static_cast<float>(live.ft_delay_ms));
+  m.force_max = std::max(m.force_max, static_cast<float>(live.force_device_N.norm()));
+  if (t0 - m.last_plot_ns >= kPlotPeriodNs) {
+    m.plot_delay.push(m.delay_max);
+    m.plot_force.push(m.force_max);
+    m.delay_max = 0.0f;
+    m.force_max = 0.0f;
+    m.last_plot_ns = t0;
+  }
 
   glfwGetFramebufferSize(m.window, &m.fb_w, &m.fb_h);
   glfwGetWindowSize(m.window, &m.win_w, &m.win_h);
+  if (m.fb_w <= 0 || m.fb_h <= 0) {  // minimised: nothing to draw, a screenshot waits
+    m.pace();
+    return true;
+  }
   layout_ = computeLayout(m.win_w, m.win_h, m.tex_w > 0 ? m.tex_w : m.profile.video.width,
                           m.tex_h > 0 ? m.tex_h : m.profile.video.height);
 
@@ -604,8 +627,12 @@ bool OperatorWindow::frame() {
     if (!m.screenshot_path.empty()) {
       const std::string path = std::move(m.screenshot_path);
       m.screenshot_path.clear();
-      writePng(path, fb_w, fb_h, capture_);
-      screenshot_written_ = true;
+      try {
+        writePng(path, fb_w, fb_h, capture_);
+        screenshot_written_ = true;
+      } catch (const Error& e) {
+        screenshot_error_ = e.what();
+      }
     }
   }
   glfwSwapBuffers(m.window);
@@ -621,18 +648,21 @@ bool OperatorWindow::frame() {
   }
   m.pending_capture_ns = 0;
 
-  // Pacing: frames on a fixed schedule; a late frame starts the schedule again from now.
-  if (m.options.fps > 0) {
-    const int64_t period = static_cast<int64_t>(1e9 / m.options.fps);
-    m.next_frame_ns = m.next_frame_ns ? m.next_frame_ns + period : t_swap + period;
-    const int64_t now = nowNs();
-    if (m.next_frame_ns > now) {
-      std::this_thread::sleep_for(std::chrono::nanoseconds(m.next_frame_ns - now));
-    } else {
-      m.next_frame_ns = now;
-    }
-  }
+  m.pace();
   return true;
+}
+
+// Frames on a fixed schedule; a late frame starts the schedule again from now.
+void OperatorWindow::Impl::pace() {
+  if (options.fps <= 0) return;
+  const int64_t period = static_cast<int64_t>(1e9 / options.fps);
+  const int64_t now = nowNs();
+  next_frame_ns = next_frame_ns ? next_frame_ns + period : now + period;
+  if (next_frame_ns > now) {
+    std::this_thread::sleep_for(std::chrono::nanoseconds(next_frame_ns - now));
+  } else {
+    next_frame_ns = now;
+  }
 }
 
 nlohmann::json OperatorWindow::metrics() const {

@@ -5,6 +5,7 @@
 #include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <string>
 #include <vector>
 
@@ -37,27 +38,31 @@ Rgba opaque(const std::array<float, 3>& c) {
   return {c[0], c[1], c[2], 1.0f};
 }
 
+// Positions and normals arrive in the base frame, placed on the CPU, so that the scene is three
+// draw calls sharing one uniform rather than one call with its own uniforms per part.
 const char* const kVertexShader = R"(#version 330 core
 layout(location = 0) in vec3 a_position;
 layout(location = 1) in vec3 a_normal;
-uniform mat4 u_mvp;
-uniform mat3 u_normal;
+layout(location = 2) in vec4 a_colour;
+uniform mat4 u_view_projection;
 out vec3 v_normal;
+out vec4 v_colour;
 void main() {
-  v_normal = u_normal * a_normal;
-  gl_Position = u_mvp * vec4(a_position, 1.0);
+  v_normal = a_normal;
+  v_colour = a_colour;
+  gl_Position = u_view_projection * vec4(a_position, 1.0);
 }
 )";
 
 // Lambert + ambient with a fixed light from above, in front and to the left of the cell.
 const char* const kFragmentShader = R"(#version 330 core
 in vec3 v_normal;
-uniform vec4 u_colour;
+in vec4 v_colour;
 out vec4 frag_colour;
 const vec3 kLight = normalize(vec3(-0.3, -0.5, 0.8));
 void main() {
   float lambert = max(dot(normalize(v_normal), kLight), 0.0);
-  frag_colour = vec4(u_colour.rgb * (0.35 + 0.65 * lambert), u_colour.a);
+  frag_colour = vec4(v_colour.rgb * (0.35 + 0.65 * lambert), v_colour.a);
 }
 )";
 
@@ -104,35 +109,36 @@ GLuint linkProgram() {
   throw Error(std::string("scene renderer: shader program failed to link: ") + log.c_str());
 }
 
-// Interleaved triangle soup: position, normal.
-using Vertices = std::vector<float>;
+// A unit mesh in its own frame: a triangle soup of points with their normals, each triangle
+// counterclockwise seen from outside (GL's front face), so that opaque back faces can be culled.
+struct Point {
+  Vec3f position, normal;
+};
+using Mesh = std::vector<Point>;
 
-void addVertex(Vertices& v, const Vec3f& p, const Vec3f& n) {
-  v.insert(v.end(), {p.x(), p.y(), p.z(), n.x(), n.y(), n.z()});
+void addQuad(Mesh& m, const std::array<Vec3f, 4>& p, const std::array<Vec3f, 4>& n) {
+  for (const int i : {0, 1, 2, 0, 2, 3}) m.push_back({p[i], n[i]});
 }
 
-void addQuad(Vertices& v, const std::array<Vec3f, 4>& p, const std::array<Vec3f, 4>& n) {
-  for (const int i : {0, 1, 2, 0, 2, 3}) addVertex(v, p[i], n[i]);
-}
-
-// The cube [-1, 1]^3, so that a box's model matrix scales by its half extents.
-Vertices cubeMesh() {
-  Vertices v;
+// The cube [-1, 1]^3, so that a box's placement scales by its half extents.
+Mesh cubeMesh() {
+  Mesh m;
   for (int axis = 0; axis < 3; ++axis) {
     for (const float sign : {-1.0f, 1.0f}) {
       const Vec3f n = sign * Vec3f::Unit(axis);
       const Vec3f a = Vec3f::Unit((axis + 1) % 3);
-      const Vec3f b = Vec3f::Unit((axis + 2) % 3);
-      addQuad(v, {n - a - b, n + a - b, n + a + b, n - a + b}, {n, n, n, n});
+      // a x b points out of the face, as the quad goes counterclockwise about a x b.
+      const Vec3f b = sign * Vec3f::Unit((axis + 2) % 3);
+      addQuad(m, {n - a - b, n + a - b, n + a + b, n - a + b}, {n, n, n, n});
     }
   }
-  return v;
+  return m;
 }
 
 // Radius 1, from z = 0 to z = 1 (a cylinder) or to an apex at z = 1 (a cone), with its caps.
-Vertices roundMesh(bool cone) {
+Mesh roundMesh(bool cone) {
   constexpr int kSegments = 24;
-  Vertices v;
+  Mesh m;
   const Vec3f down = -Vec3f::UnitZ();
   const Vec3f top_centre = Vec3f::UnitZ();
   for (int k = 0; k < kSegments; ++k) {
@@ -144,24 +150,20 @@ Vertices roundMesh(bool cone) {
       // A cone of radius 1 and height 1 has side normals at 45 degrees.
       const Vec3f n0 = (r0 + Vec3f::UnitZ()).normalized();
       const Vec3f n1 = (r1 + Vec3f::UnitZ()).normalized();
-      addVertex(v, r0, n0);
-      addVertex(v, r1, n1);
-      addVertex(v, top_centre, (n0 + n1).normalized());
+      m.insert(m.end(), {{r0, n0}, {r1, n1}, {top_centre, (n0 + n1).normalized()}});
     } else {
-      addQuad(v, {r0, r1, r1 + top_centre, r0 + top_centre}, {r0, r1, r1, r0});
-      addVertex(v, top_centre, Vec3f::UnitZ());
-      addVertex(v, r0 + top_centre, Vec3f::UnitZ());
-      addVertex(v, r1 + top_centre, Vec3f::UnitZ());
+      addQuad(m, {r0, r1, r1 + top_centre, r0 + top_centre}, {r0, r1, r1, r0});
+      m.insert(m.end(), {{top_centre, Vec3f::UnitZ()},
+                         {r0 + top_centre, Vec3f::UnitZ()},
+                         {r1 + top_centre, Vec3f::UnitZ()}});
     }
-    addVertex(v, Vec3f::Zero(), down);
-    addVertex(v, r1, down);
-    addVertex(v, r0, down);
+    m.insert(m.end(), {{Vec3f::Zero(), down}, {r1, down}, {r0, down}});
   }
-  return v;
+  return m;
 }
 
 // A low-poly unit sphere (latitude/longitude bands).
-Vertices sphereMesh() {
+Mesh sphereMesh() {
   constexpr int kStacks = 8;
   constexpr int kSlices = 12;
   const auto point = [](int stack, int slice) {
@@ -169,61 +171,45 @@ Vertices sphereMesh() {
     const float phi = kTwoPi * static_cast<float>(slice) / kSlices;
     return Vec3f(std::sin(theta) * std::cos(phi), std::sin(theta) * std::sin(phi), std::cos(theta));
   };
-  Vertices v;
+  Mesh m;
   for (int i = 0; i < kStacks; ++i) {
     for (int j = 0; j < kSlices; ++j) {
       const std::array<Vec3f, 4> p{point(i, j), point(i + 1, j), point(i + 1, j + 1),
                                    point(i, j + 1)};
-      addQuad(v, p, p);
+      addQuad(m, p, p);
     }
   }
-  return v;
+  return m;
 }
 
-struct Mesh {
-  GLuint vao = 0;
-  GLuint vbo = 0;
-  GLsizei count = 0;
+// Where a unit mesh goes in the base frame: p_base = linear * p + offset.
+struct Placement {
+  Eigen::Matrix3f linear;
+  Vec3f offset;
 };
 
-Mesh upload(const Vertices& v) {
-  Mesh m;
-  m.count = static_cast<GLsizei>(v.size() / 6);
-  glGenVertexArrays(1, &m.vao);
-  glGenBuffers(1, &m.vbo);
-  glBindVertexArray(m.vao);
-  glBindBuffer(GL_ARRAY_BUFFER, m.vbo);
-  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(v.size() * sizeof(float)), v.data(),
-               GL_STATIC_DRAW);
-  constexpr GLsizei kStride = 6 * sizeof(float);
-  glEnableVertexAttribArray(0);
-  glVertexAttribPointer(0, 3, GL_FLOAT, GL_FALSE, kStride, nullptr);
-  glEnableVertexAttribArray(1);
-  glVertexAttribPointer(1, 3, GL_FLOAT, GL_FALSE, kStride,
-                        reinterpret_cast<const void*>(3 * sizeof(float)));
-  return m;
-}
-
-Mat4 scaledAt(const Vec3& centre, const Vec3f& scale) {
-  Mat4 m = Mat4::Identity();
-  m.topLeftCorner<3, 3>() = scale.asDiagonal();
-  m.topRightCorner<3, 1>() = centre.cast<float>();
-  return m;
+Placement scaledAt(const Vec3& centre, const Vec3f& scale) {
+  return {scale.asDiagonal(), centre.cast<float>()};
 }
 
 // Maps the unit cylinder/cone (z from 0 to 1) onto `length` along unit `dir` from `from`.
-Mat4 along(const Vec3f& from, const Vec3f& dir, float length, float radius) {
-  Mat4 m = Mat4::Identity();
-  m.topLeftCorner<3, 3>() = Eigen::Quaternionf::FromTwoVectors(Vec3f::UnitZ(), dir) *
-                            Vec3f(radius, radius, length).asDiagonal();
-  m.topRightCorner<3, 1>() = from;
-  return m;
+Placement along(const Vec3f& from, const Vec3f& dir, float length, float radius) {
+  return {Eigen::Quaternionf::FromTwoVectors(Vec3f::UnitZ(), dir) *
+              Vec3f(radius, radius, length).asDiagonal(),
+          from};
 }
+
+// One vertex as the shader reads it: position and normal in the base frame, colour with alpha.
+struct Vertex {
+  std::array<float, 3> position, normal;
+  Rgba colour;
+};
 
 // The GL state draw() changes, saved on entry and put back on exit.
 struct SavedState {
   GLboolean blend, depth_test, cull_face, scissor_test, depth_mask;
-  GLint program, vao, depth_func, blend_src_rgb, blend_dst_rgb, blend_src_alpha, blend_dst_alpha;
+  GLint program, vao, array_buffer, depth_func, cull_face_mode, front_face, blend_src_rgb,
+      blend_dst_rgb, blend_src_alpha, blend_dst_alpha;
   std::array<GLint, 4> viewport, scissor;
   std::array<GLfloat, 4> clear_colour;
 
@@ -235,7 +221,10 @@ struct SavedState {
     glGetBooleanv(GL_DEPTH_WRITEMASK, &depth_mask);
     glGetIntegerv(GL_CURRENT_PROGRAM, &program);
     glGetIntegerv(GL_VERTEX_ARRAY_BINDING, &vao);
+    glGetIntegerv(GL_ARRAY_BUFFER_BINDING, &array_buffer);
     glGetIntegerv(GL_DEPTH_FUNC, &depth_func);
+    glGetIntegerv(GL_CULL_FACE_MODE, &cull_face_mode);
+    glGetIntegerv(GL_FRONT_FACE, &front_face);
     glGetIntegerv(GL_BLEND_SRC_RGB, &blend_src_rgb);
     glGetIntegerv(GL_BLEND_DST_RGB, &blend_dst_rgb);
     glGetIntegerv(GL_BLEND_SRC_ALPHA, &blend_src_alpha);
@@ -256,7 +245,10 @@ struct SavedState {
     glDepthMask(depth_mask);
     glUseProgram(static_cast<GLuint>(program));
     glBindVertexArray(static_cast<GLuint>(vao));
+    glBindBuffer(GL_ARRAY_BUFFER, static_cast<GLuint>(array_buffer));
     glDepthFunc(static_cast<GLenum>(depth_func));
+    glCullFace(static_cast<GLenum>(cull_face_mode));
+    glFrontFace(static_cast<GLenum>(front_face));
     glBlendFuncSeparate(static_cast<GLenum>(blend_src_rgb), static_cast<GLenum>(blend_dst_rgb),
                         static_cast<GLenum>(blend_src_alpha), static_cast<GLenum>(blend_dst_alpha));
     glViewport(viewport[0], viewport[1], viewport[2], viewport[3]);
@@ -268,50 +260,49 @@ struct SavedState {
 }  // namespace
 
 struct SceneRenderer::Impl {
-  struct Solid {
-    Mat4 model;
-    Rgba colour;
-  };
-
   GLuint program = 0;
-  GLint u_mvp = -1;
-  GLint u_normal = -1;
-  GLint u_colour = -1;
-  Mesh cube, cylinder, cone, sphere;
-  std::vector<Solid> boxes;
+  GLint u_view_projection = -1;
+  GLuint vao = 0;
+  GLuint vbo = 0;
+  Mesh cylinder = roundMesh(false);
+  Mesh cone = roundMesh(true);
+  Mesh sphere = sphereMesh();
   std::array<float, 5> link_radius_m{};
-  Mat4 view_projection = Mat4::Identity();
+  // The vertex buffer's contents, kept on the CPU: the cell's boxes (uploaded once), then each
+  // frame's opaque parts and its ghost. Sized in the constructor for the most a frame can hold.
+  std::vector<Vertex> vertices;
+  size_t box_count = 0;
+  size_t count = 0;
 
-  void drawMesh(const Mesh& mesh, const Mat4& model, const Rgba& colour) const {
-    const Mat4 mvp = view_projection * model;
+  // Appends `mesh` placed by `at` in `colour`.
+  void add(const Mesh& mesh, const Placement& at, const Rgba& colour) {
     // Normals go through the inverse transpose, as the cylinders scale non-uniformly.
-    const Eigen::Matrix3f linear = model.topLeftCorner<3, 3>();
-    const Eigen::Matrix3f normal = linear.inverse().transpose();
-    glUniformMatrix4fv(u_mvp, 1, GL_FALSE, mvp.data());
-    glUniformMatrix3fv(u_normal, 1, GL_FALSE, normal.data());
-    glUniform4f(u_colour, colour[0], colour[1], colour[2], colour[3]);
-    glBindVertexArray(mesh.vao);
-    glDrawArrays(GL_TRIANGLES, 0, mesh.count);
+    const Eigen::Matrix3f normal = at.linear.inverse().transpose();
+    for (const Point& p : mesh) {
+      Vertex& v = vertices[count++];
+      Eigen::Map<Vec3f>(v.position.data()) = at.linear * p.position + at.offset;
+      Eigen::Map<Vec3f>(v.normal.data()) = normal * p.normal;
+      v.colour = colour;
+    }
   }
 
-  void drawSphere(const Vec3& centre, float radius, const Rgba& colour) const {
-    drawMesh(sphere, scaledAt(centre, Vec3f::Constant(radius)), colour);
+  void addSphere(const Vec3& centre, float radius, const Rgba& colour) {
+    add(sphere, scaledAt(centre, Vec3f::Constant(radius)), colour);
   }
 
   // Links as cylinders between consecutive points, a sphere at each joint and at the tool point.
-  void drawArm(const std::array<Vec3, 6>& joints, const Rgba& colour) const {
+  void addArm(const std::array<Vec3, 6>& joints, const Rgba& colour) {
     for (size_t i = 0; i + 1 < joints.size(); ++i) {
       const Vec3f from = joints[i].cast<float>();
       const Vec3f d = joints[i + 1].cast<float>() - from;
       const float length = d.norm();
-      if (length > 1e-6f)
-        drawMesh(cylinder, along(from, d / length, length, link_radius_m[i]), colour);
-      drawSphere(joints[i + 1], 1.15f * link_radius_m[i], colour);
+      if (length > 1e-6f) add(cylinder, along(from, d / length, length, link_radius_m[i]), colour);
+      addSphere(joints[i + 1], 1.15f * link_radius_m[i], colour);
     }
   }
 
   // Shaft and cone head from `point` along `force_N`, |force_N| * m_per_N long.
-  void drawArrow(const Vec3& point, const Vec3& force_N, double m_per_N) const {
+  void addArrow(const Vec3& point, const Vec3& force_N, double m_per_N) {
     const double magnitude = force_N.norm();
     const auto length = static_cast<float>(magnitude * m_per_N);
     if (magnitude < 0.05 || length <= 1e-6f) return;
@@ -319,8 +310,8 @@ struct SceneRenderer::Impl {
     const Vec3f dir = (force_N / magnitude).cast<float>();
     const float head = std::min(0.3f * length, 0.03f);
     const Rgba colour = opaque(kForceColour);
-    drawMesh(cylinder, along(from, dir, length - head, 0.007f), colour);
-    drawMesh(cone, along(from + (length - head) * dir, dir, head, 0.016f), colour);
+    add(cylinder, along(from, dir, length - head, 0.007f), colour);
+    add(cone, along(from + (length - head) * dir, dir, head, 0.016f), colour);
   }
 };
 
@@ -328,38 +319,52 @@ SceneRenderer::SceneRenderer(const ArmGeometry& geometry, const WorkCell& cell)
     : impl_(std::make_unique<Impl>()) {
   Impl& s = *impl_;
   s.program = linkProgram();
-  s.u_mvp = glGetUniformLocation(s.program, "u_mvp");
-  s.u_normal = glGetUniformLocation(s.program, "u_normal");
-  s.u_colour = glGetUniformLocation(s.program, "u_colour");
-
-  // Meshes once, into their own VAOs; leave no VAO or buffer bound behind.
-  GLint vao = 0;
-  GLint array_buffer = 0;
-  glGetIntegerv(GL_VERTEX_ARRAY_BINDING, &vao);
-  glGetIntegerv(GL_ARRAY_BUFFER_BINDING, &array_buffer);
-  s.cube = upload(cubeMesh());
-  s.cylinder = upload(roundMesh(false));
-  s.cone = upload(roundMesh(true));
-  s.sphere = upload(sphereMesh());
-  glBindVertexArray(static_cast<GLuint>(vao));
-  glBindBuffer(GL_ARRAY_BUFFER, static_cast<GLuint>(array_buffer));
-
-  // The cell does not move: its model matrices are computed here.
-  for (const Box& box : cell.boxes) {
-    s.boxes.push_back({scaledAt(box.center_base, box.half_extents_m.cast<float>()),
-                       box.name == "table" ? kTableColour : kBoxColour});
-  }
+  s.u_view_projection = glGetUniformLocation(s.program, "u_view_projection");
   const auto reach = static_cast<float>(geometry.upper_arm_m + geometry.forearm_m);
   for (size_t i = 0; i < kLinkRadiusM.size(); ++i) {
     s.link_radius_m[i] = kLinkRadiusM[i] * reach / kDefaultReachM;
   }
+
+  // Room for the boxes and for the most a frame adds: the arm, the target, the contact marker,
+  // the arrow's shaft and head, and the ghost arm.
+  const Mesh cube = cubeMesh();
+  const size_t arm = s.link_radius_m.size() * (s.cylinder.size() + s.sphere.size());
+  s.vertices.resize(cell.boxes.size() * cube.size() + 2 * arm + 2 * s.sphere.size() +
+                    s.cylinder.size() + s.cone.size());
+  // The cell does not move: its boxes are placed once, at the front of the buffer.
+  for (const Box& box : cell.boxes) {
+    s.add(cube, scaledAt(box.center_base, box.half_extents_m.cast<float>()),
+          box.name == "table" ? kTableColour : kBoxColour);
+  }
+  s.box_count = s.count;
+
+  // One buffer at its full size, the frames rewrite the part after the boxes; leave no VAO or
+  // buffer bound behind.
+  GLint vao = 0;
+  GLint array_buffer = 0;
+  glGetIntegerv(GL_VERTEX_ARRAY_BINDING, &vao);
+  glGetIntegerv(GL_ARRAY_BUFFER_BINDING, &array_buffer);
+  glGenVertexArrays(1, &s.vao);
+  glGenBuffers(1, &s.vbo);
+  glBindVertexArray(s.vao);
+  glBindBuffer(GL_ARRAY_BUFFER, s.vbo);
+  glBufferData(GL_ARRAY_BUFFER, static_cast<GLsizeiptr>(s.vertices.size() * sizeof(Vertex)),
+               s.vertices.data(), GL_DYNAMIC_DRAW);
+  const auto attribute = [](GLuint index, GLint size, size_t offset) {
+    glEnableVertexAttribArray(index);
+    glVertexAttribPointer(index, size, GL_FLOAT, GL_FALSE, sizeof(Vertex),
+                          reinterpret_cast<const void*>(offset));
+  };
+  attribute(0, 3, offsetof(Vertex, position));
+  attribute(1, 3, offsetof(Vertex, normal));
+  attribute(2, 4, offsetof(Vertex, colour));
+  glBindVertexArray(static_cast<GLuint>(vao));
+  glBindBuffer(GL_ARRAY_BUFFER, static_cast<GLuint>(array_buffer));
 }
 
 SceneRenderer::~SceneRenderer() {
-  for (const Mesh* m : {&impl_->cube, &impl_->cylinder, &impl_->cone, &impl_->sphere}) {
-    glDeleteVertexArrays(1, &m->vao);
-    glDeleteBuffers(1, &m->vbo);
-  }
+  glDeleteVertexArrays(1, &impl_->vao);
+  glDeleteBuffers(1, &impl_->vbo);
   glDeleteProgram(impl_->program);
 }
 
@@ -377,28 +382,49 @@ void SceneRenderer::draw(const SceneView& view, const OrbitCamera& camera, int x
   glDepthMask(GL_TRUE);
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
 
-  // Opaque geometry first, with depth; the meshes' winding is not consistent, so no culling.
+  // This frame's vertices after the boxes, into the preallocated array and then uploaded in one
+  // piece: the opaque parts, then the ghost.
+  s.count = s.box_count;
+  s.addArm(view.arm_joints, view.busy ? kBusyArmColour : opaque(kArmColour));
+  if (view.show_target) s.addSphere(view.target, 0.015f, kTargetColour);
+  if (view.show_contact) {
+    s.addSphere(view.contact_point, 0.012f, kContactColour);
+    s.addArrow(view.contact_point, view.force_N, view.arrow_m_per_N);
+  }
+  const size_t opaque_count = s.count;
+  if (view.show_real) s.addArm(view.real_joints, kGhostColour);
+  glBindVertexArray(s.vao);
+  glBindBuffer(GL_ARRAY_BUFFER, s.vbo);
+  glBufferSubData(GL_ARRAY_BUFFER, static_cast<GLintptr>(s.box_count * sizeof(Vertex)),
+                  static_cast<GLsizeiptr>((s.count - s.box_count) * sizeof(Vertex)),
+                  s.vertices.data() + s.box_count);
+
+  // Opaque geometry first, with depth and without back faces, which it hides anyway. The boxes
+  // get a call of their own: the table reaches out of the view, and llvmpipe takes a whole call
+  // down its slower clipping path when any of its triangles needs clipping (measured: twice the
+  // CPU time with the arm in the same call).
   glEnable(GL_DEPTH_TEST);
   glDepthFunc(GL_LESS);
-  glDisable(GL_CULL_FACE);
+  glEnable(GL_CULL_FACE);
+  glCullFace(GL_BACK);
+  glFrontFace(GL_CCW);
   glDisable(GL_BLEND);
   glUseProgram(s.program);
-  s.view_projection = camera.projection(static_cast<double>(w) / h) * camera.view();
-  for (const Impl::Solid& box : s.boxes) s.drawMesh(s.cube, box.model, box.colour);
-  s.drawArm(view.arm_joints, view.busy ? kBusyArmColour : opaque(kArmColour));
-  if (view.show_target) s.drawSphere(view.target, 0.015f, kTargetColour);
-  if (view.show_contact) {
-    s.drawSphere(view.contact_point, 0.012f, kContactColour);
-    s.drawArrow(view.contact_point, view.force_N, view.arrow_m_per_N);
-  }
+  const Mat4 view_projection = camera.projection(static_cast<double>(w) / h) * camera.view();
+  glUniformMatrix4fv(s.u_view_projection, 1, GL_FALSE, view_projection.data());
+  glDrawArrays(GL_TRIANGLES, 0, static_cast<GLsizei>(s.box_count));
+  glDrawArrays(GL_TRIANGLES, static_cast<GLint>(s.box_count),
+               static_cast<GLsizei>(opaque_count - s.box_count));
 
-  // The ghost last, blended over the opaque scene; no depth writes, so that its overlapping
-  // parts do not hide one another.
-  if (view.show_real) {
+  // The ghost last, blended over the opaque scene, back faces included; no depth writes, so that
+  // its overlapping parts do not hide one another.
+  if (s.count > opaque_count) {
+    glDisable(GL_CULL_FACE);
     glEnable(GL_BLEND);
     glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
     glDepthMask(GL_FALSE);
-    s.drawArm(view.real_joints, kGhostColour);
+    glDrawArrays(GL_TRIANGLES, static_cast<GLint>(opaque_count),
+                 static_cast<GLsizei>(s.count - opaque_count));
   }
 
   saved.restore();

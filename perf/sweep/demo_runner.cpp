@@ -144,6 +144,7 @@ DemoResult runDemoSession(const fs::path& demo, const DemoSession& session, Stop
   for (const auto& s : session.sets) cmd.insert(cmd.end(), {"--set", s});
   cmd.insert(cmd.end(), {"--duration", std::to_string(session.duration_s), "--metrics-dir",
                          session.dir.string()});
+  cmd.insert(cmd.end(), session.args.begin(), session.args.end());
   const int64_t t_run = nowNs();
   const RunExit e = runLogged(cmd, res.log, stop, session.duration_s + kRunTimeout_s);
   res.wall_s = nsToS(nowNs() - t_run);

@@ -63,8 +63,9 @@ struct DemoSession {
   std::string profile;            // name or .toml path
   std::vector<std::string> sets;  // "section.key=value", in order (a later one wins)
   double duration_s = 0.0;
-  std::filesystem::path dir;  // emptied and created; metrics and demo.log go here
-  bool expect_link = true;    // link.enabled: the session must write link.json too
+  std::filesystem::path dir;      // emptied and created; metrics and demo.log go here
+  bool expect_link = true;        // link.enabled: the session must write link.json too
+  std::vector<std::string> args;  // more tele-demo arguments (e.g. "--gui")
 };
 
 struct DemoResult {

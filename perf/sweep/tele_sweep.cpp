@@ -169,7 +169,8 @@ int main(int argc, char** argv) {
         const std::string run_name = pt.name() + "_r" + std::to_string(r);
         const fs::path dir = out_dir / "runs" / run_name;
         const sw::DemoResult res = sw::runDemoSession(
-            demo, {args.profile, pt.overrides(base_sets), duration_s, dir, p.link.enabled}, stop);
+            demo, {args.profile, pt.overrides(base_sets), duration_s, dir, p.link.enabled, {}},
+            stop);
 
         // A stop signal ends the sweep with what it has; a failed run ends it with its log.
         if (res.interrupted) {

@@ -206,10 +206,14 @@ int main(int argc, char** argv) {
     const int64_t t_start = tele::nowNs();
     for (size_t i = 0; i < total; ++i) {
       const sx::SessionPlan& s = plan[i];
-      const sw::DemoResult res = sw::runDemoSession(
-          demo,
-          {args.profile, s.sets, duration_s, out_dir / "runs" / s.name(), profiles[i].link.enabled},
-          stop);
+      const sw::DemoResult res = sw::runDemoSession(demo,
+                                                    {args.profile,
+                                                     s.sets,
+                                                     duration_s,
+                                                     out_dir / "runs" / s.name(),
+                                                     profiles[i].link.enabled,
+                                                     {}},
+                                                    stop);
 
       // A stop signal ends the experiment with what it has; a failed session ends it with its log.
       if (res.interrupted) {

@@ -26,8 +26,8 @@ TEST_CASE("the pointer stylus moves within its workspace and reports buttons and
   CHECK(s.read(3).X_device_stylus.p.isApprox(Vec3(0.1, -0.1, 0.005)));
   CHECK(s.state().X_device_stylus.p.isApprox(Vec3(0.1, -0.1, 0.005)));
 
-  s.writeForce(Vec3(0.5, 0.0, -1.0), 4);
-  CHECK(s.lastForce() == Vec3(0.5, 0.0, -1.0));
+  s.writeForce(Vec3(0.5, 0.0, -1.0), 4);  // a mouse cannot render it: nothing changes
+  CHECK(s.read(5).X_device_stylus.p.isApprox(Vec3(0.1, -0.1, 0.005)));
 }
 
 TEST_CASE("the haptic loop reads whole states while the window thread moves the stylus") {
@@ -40,11 +40,13 @@ TEST_CASE("the haptic loop reads whole states while the window thread moves the 
   });
   int torn = 0;
   int reads = 0;
-  while (!done.load()) {
+  bool finished = false;
+  do {
+    finished = done.load();
     const Vec3 p = s.read(0).X_device_stylus.p;
     if (p.x() != p.y() || p.y() != p.z()) ++torn;
     ++reads;
-  }
+  } while (!finished);
   ui.join();
   CHECK(reads > 0);
   CHECK(torn == 0);

@@ -175,6 +175,7 @@ TEST_CASE("with a display the render stage hands over frames, and the feed carri
   CHECK(arm.q.allFinite());
   CHECK(feed.haptic.read(live));
   CHECK(live.samples > 0);
+  CHECK(live.ft_delay_valid);
   CHECK(live.ft_delay_ms > 0.0);
   CHECK(live.ft_delay_ms < 50.0);                      // direct loopback
   CHECK((shown.p - arm.X_base_hand.p).norm() < 0.05);  // the display follows the real arm
@@ -182,9 +183,13 @@ TEST_CASE("with a display the render stage hands over frames, and the feed carri
   const auto v = s.master->metrics()["video"];
   CHECK(v["display"]["enabled"] == true);
   CHECK(v["display"]["taken"] == taken);
-  // Every frame published was taken or superseded, and superseded ones count as dropped.
-  CHECK(v["display"]["published"].get<uint64_t>() ==
-        v["display"]["taken"].get<uint64_t>() + v["display"]["superseded"].get<uint64_t>());
+  // Every frame published was taken or superseded, but for one the render stage may have
+  // published after the last take; superseded ones count as dropped.
+  const uint64_t published = v["display"]["published"].get<uint64_t>();
+  const uint64_t accounted =
+      v["display"]["taken"].get<uint64_t>() + v["display"]["superseded"].get<uint64_t>();
+  CHECK(published >= accounted);
+  CHECK(published <= accounted + 1);
   CHECK(v["dropped"]["superseded_before_display"] == v["display"]["superseded"]);
   CHECK(v["frames_composed"] == v["display"]["published"]);
 }

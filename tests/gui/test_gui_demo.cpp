@@ -89,6 +89,11 @@ TEST_CASE("options that cannot work are refused with one clear line, nothing sta
       {kBin + "/tele-demo --gui --screenshot x.png --screenshot-after 5 --duration 2",
        "not before the end of the run"},
       {kBin + "/tele-master --set master.device=pointer --duration 1", "add --gui"},
+      {kBin + "/tele-demo --set master.device=pointer --duration 2", "add --gui"},
+      {"env -u DISPLAY " + kBin + "/tele-master --gui --duration 1", "DISPLAY is not set"},
+      {kBin + "/tele-demo --gui --screenshot /dev/null/x.png --screenshot-after 1 --duration 2",
+       "cannot make the directory"},
+      {kBin + "/tele-demo --gui --window-fps 0.5 --duration 2", "must be 0 or in 1..1000"},
       {kBin + "/tele-master --set master.device=joystick --duration 1", "master.device"},
   };
   for (const Case& c : cases) {

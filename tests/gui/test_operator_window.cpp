@@ -21,6 +21,8 @@ namespace {
 
 // The window's region `r` of a capture (RGB, rows top down, `width` pixels wide).
 video::RgbFrame crop(const std::vector<uint8_t>& rgb, int width, const gui::Rect& r) {
+  REQUIRE(rgb.size() >= static_cast<size_t>((r.y + r.h) * width) * 3);
+  REQUIRE(r.x + r.w <= width);
   video::RgbFrame out(r.w, r.h);
   for (int y = 0; y < r.h; ++y) {
     std::copy_n(rgb.data() + (static_cast<size_t>(r.y + y) * width + r.x) * 3,

@@ -292,6 +292,8 @@ TEST_CASE_FIXTURE(SceneFixture, "draw leaves the GL state as it found it") {
     const GLenum blend_dst = on ? GL_ONE : GL_ZERO;
     glBlendFunc(GL_ONE, blend_dst);
     glDepthFunc(on ? GL_LEQUAL : GL_ALWAYS);
+    glCullFace(on ? GL_FRONT : GL_FRONT_AND_BACK);
+    glFrontFace(on ? GL_CW : GL_CCW);
     glUseProgram(0);
     glBindVertexArray(on ? vao : 0);
     glBindBuffer(GL_ARRAY_BUFFER, on ? buffer : 0);
@@ -317,13 +319,17 @@ TEST_CASE_FIXTURE(SceneFixture, "draw leaves the GL state as it found it") {
     std::array<GLfloat, 4> clear{};
     glGetFloatv(GL_COLOR_CLEAR_VALUE, clear.data());
     CHECK(clear == std::array<GLfloat, 4>{0.25f, 0.5f, 0.75f, 1.0f});
-    GLint src = -1, dst = -1, depth_func = -1;
+    GLint src = -1, dst = -1, depth_func = -1, cull_mode = -1, front_face = -1;
     glGetIntegerv(GL_BLEND_SRC_RGB, &src);
     glGetIntegerv(GL_BLEND_DST_ALPHA, &dst);
     glGetIntegerv(GL_DEPTH_FUNC, &depth_func);
+    glGetIntegerv(GL_CULL_FACE_MODE, &cull_mode);
+    glGetIntegerv(GL_FRONT_FACE, &front_face);
     CHECK(src == GL_ONE);
     CHECK(dst == static_cast<GLint>(blend_dst));
     CHECK(depth_func == static_cast<GLint>(on ? GL_LEQUAL : GL_ALWAYS));
+    CHECK(cull_mode == static_cast<GLint>(on ? GL_FRONT : GL_FRONT_AND_BACK));
+    CHECK(front_face == static_cast<GLint>(on ? GL_CW : GL_CCW));
     GLint program = -1, bound_vao = -1, bound_buffer = -1;
     glGetIntegerv(GL_CURRENT_PROGRAM, &program);
     glGetIntegerv(GL_VERTEX_ARRAY_BINDING, &bound_vao);

@@ -31,12 +31,12 @@ XInput::~XInput() {
 
 void XInput::moveTo(int x, int y) {
   XTestFakeMotionEvent(dpy(display_), -1, x, y, CurrentTime);
-  XFlush(dpy(display_));
+  XSync(dpy(display_), False);  // the server has taken the event
 }
 
 void XInput::leftButton(bool down) {
   XTestFakeButtonEvent(dpy(display_), 1, down ? True : False, CurrentTime);
-  XFlush(dpy(display_));
+  XSync(dpy(display_), False);  // the server has taken the event
 }
 
 }  // namespace tele::test

@@ -6,8 +6,8 @@
 // newest state through a mailbox, lock-free, as it would read a device's encoders. The tip stays
 // inside the workspace of a desktop stylus (a cube of +-workspace_half_m around the device
 // origin), as a real one is stopped by its linkage. The stylus keeps its start orientation: a
-// pointer has no wrist. The force the engine renders cannot push a mouse: it is kept for the
-// display, as a hand would feel it.
+// pointer has no wrist. The force the engine renders cannot push a mouse: writeForce() drops it
+// (the window shows the force from the engine's display feed).
 //
 //   tele::PointerStylus stylus;
 //   tele::MasterEngine master(profile, stylus);
@@ -16,8 +16,6 @@
 //   stylus.setButtons(tele::kButtonClutch);
 #pragma once
 
-#include <array>
-#include <atomic>
 #include <cstdint>
 
 #include "tele/drivers/haptic_device.hpp"
@@ -44,18 +42,14 @@ class PointerStylus final : public HapticDevice {
 
   // ---- HapticDevice: the haptic loop ----
   HapticSample read(int64_t now_ns) noexcept override;
-  void writeForce(const Vec3& f_device_N, int64_t now_ns) noexcept override;
+  void writeForce(const Vec3& /*f_device_N*/, int64_t /*now_ns*/) noexcept override {}
   [[nodiscard]] double maxForceN() const noexcept override { return params_.max_force_N; }
-
-  // The last force written (N, device frame). Any thread. Real-time safe.
-  [[nodiscard]] Vec3 lastForce() const noexcept;
 
  private:
   PointerStylusParams params_;
   HapticSample ui_;               // the window thread's copy
   Mailbox<HapticSample> shared_;  // window thread -> haptic loop
   HapticSample last_read_;        // the haptic loop's, when a read finds a write in progress
-  std::array<std::atomic<double>, 3> force_{};
 };
 
 }  // namespace tele

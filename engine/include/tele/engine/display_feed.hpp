@@ -19,12 +19,13 @@
 
 namespace tele {
 
-// The haptic loop's newest values, written on every tick that rendered a new FT sample.
+// The haptic loop's newest values, written every tick.
 struct HapticLive {
-  Vec3 force_device_N = Vec3::Zero();   // the force being rendered on the hand (device frame)
+  Vec3 force_device_N = Vec3::Zero();   // the force rendered this tick (device frame)
+  int64_t written_ns = 0;               // master clock, when it was written
   Vec3 ft_force_base_N = Vec3::Zero();  // the newest FT sample's force (base frame)
-  double ft_delay_ms = 0.0;             // sensing of the newest sample to its force on the hand
-  int64_t written_ns = 0;               // master clock, when that force was written
+  double ft_delay_ms = 0.0;             // its sensing to the tick that first rendered it
+  bool ft_delay_valid = false;          // false until the clocks are synchronised
   uint64_t samples = 0;                 // FT samples rendered so far
 };
 

@@ -64,9 +64,9 @@ struct WindowLayout {
 class OperatorWindow {
  public:
   // Opens the window on the X display in DISPLAY (an OpenGL 3.3 core context, Dear ImGui).
-  // `engine` must outlive it; `stylus` (null: the hand is scripted) is driven by the mouse and
-  // keyboard. Call enableDisplay() on the engine before its start(). Throws tele::Error when
-  // there is no display or no OpenGL 3.3 context.
+  // `engine` must outlive it and have had enableDisplay() called; `stylus` (null: the hand is
+  // scripted) is driven by the mouse and keyboard. Throws tele::Error when the engine's display
+  // is not enabled, or there is no display or no OpenGL 3.3 context.
   OperatorWindow(MasterEngine& engine, const Profile& profile, PointerStylus* stylus,
                  const WindowOptions& options);
   ~OperatorWindow();
@@ -80,10 +80,11 @@ class OperatorWindow {
   // one caller) at its own pace.
   void setStatus(const MasterStatus& status);
 
-  // Writes the next frame presented as a PNG at `path` (after that frame(); see
-  // screenshotWritten()). Errors writing it are reported by frame() throwing tele::Error.
+  // Writes the next frame presented as a PNG at `path`: screenshotWritten() once done, or
+  // screenshotError() saying why it could not be (the session goes on either way).
   void requestScreenshot(const std::string& path);
   [[nodiscard]] bool screenshotWritten() const noexcept { return screenshot_written_; }
+  [[nodiscard]] const std::string& screenshotError() const noexcept { return screenshot_error_; }
   // Keeps the next frame's pixels (RGB, rows top down, width * height * 3) in capture().
   void requestCapture() noexcept { capture_requested_ = true; }
   [[nodiscard]] const std::vector<uint8_t>& capture() const noexcept { return capture_; }
@@ -109,6 +110,7 @@ class OperatorWindow {
   bool capture_requested_ = false;
   std::vector<uint8_t> capture_;
   bool screenshot_written_ = false;
+  std::string screenshot_error_;
 };
 
 // Writes RGB pixels (rows top down) as a PNG. Throws tele::Error when it cannot.

@@ -74,8 +74,9 @@ class SceneRenderer {
 
   // Draws `view` seen by `camera` into the viewport (x, y, w, h) of the bound framebuffer (GL
   // coordinates: origin lower left), clearing that rectangle only. Leaves the GL state as it
-  // found it for the blend, depth test, cull face, scissor test, viewport, bound program, VAO and
-  // array buffer (Dear ImGui's renderer runs after it). Allocates nothing after construction.
+  // found it for the blend, depth test, face culling (mode and front face), scissor test,
+  // viewport, bound program, VAO and array buffer (Dear ImGui's renderer runs after it).
+  // Allocates nothing after construction.
   void draw(const SceneView& view, const OrbitCamera& camera, int x, int y, int w, int h);
 
   // The colours it draws with (linear 0..1 RGB), for tests that look for them in the pixels.
