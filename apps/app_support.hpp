@@ -86,7 +86,8 @@ inline void addWindowOptions(CLI::App& app, WindowArgs& w) {
                "Open the operator window (GLFW + OpenGL 3.3 + Dear ImGui) on $DISPLAY; under "
                "xvfb-run on a machine without one");
   app.add_flag("--headless", w.headless, "No window: the offscreen render path (the default)");
-  app.add_option("--screenshot", w.screenshot, "With --gui: write a PNG of the window to FILE");
+  app.add_option("--screenshot", w.screenshot,
+                 "With --gui: write a PNG of the window to FILE (a JPEG if it ends in .jpg)");
   app.add_option("--screenshot-after", w.screenshot_after_s,
                  "Seconds after start at which --screenshot is taken")
       ->check(CLI::Range(0.0, 86400.0))

@@ -108,7 +108,7 @@ endfunction()
 tele_add_gui_test(test_gui_scene SOURCES gui/test_scene_renderer.cpp LIBS tele::gui_scene glfw)
 tele_add_gui_test(test_gui_window
   SOURCES gui/test_operator_window.cpp gui/x_input.cpp
-  LIBS tele::gui tele::engine X11::X11 X11::Xtst)
+  LIBS tele::gui tele::engine X11::X11 X11::Xtst PkgConfig::STB)
 set_tests_properties(test_gui_window PROPERTIES TIMEOUT 300)
 tele_add_gui_test(test_gui_demo SOURCES gui/test_gui_demo.cpp LIBS tele::net tele::core)
 target_link_libraries(test_gui_demo PRIVATE PkgConfig::STB)

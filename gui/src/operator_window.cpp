@@ -11,9 +11,10 @@
 
 #include <algorithm>
 #include <array>
+#include <cctype>
 #include <cmath>
-#include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <map>
 #include <thread>
 
@@ -35,7 +36,8 @@ constexpr int kPlotPoints = 300;  // 10 s at 30 points/s
 constexpr int64_t kPlotPeriodNs = 33'333'333;
 constexpr double kHandMetresPerPixel = 0.0005;  // a drag moves the hand 0.5 mm per pixel
 constexpr double kHandMetresPerNotch = 0.005;   // a wheel notch moves it 5 mm in depth
-constexpr double kContactShowM = 0.004;         // the contact marker shows within 4 mm of a surface
+constexpr double kGhostShowM = 0.003;    // the real arm's ghost shows 3 mm away from the VR arm
+constexpr double kContactShowM = 0.004;  // the contact marker shows within 4 mm of a surface
 
 // A ring of the last kPlotPoints values for ImGui::PlotLines (oldest at `next`).
 struct PlotRing {
@@ -79,13 +81,17 @@ WindowLayout computeLayout(int width, int height, int video_w, int video_h) noex
   return l;
 }
 
-void writePng(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb) {
+void writeImage(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb) {
   if (width <= 0 || height <= 0 || rgb.size() != static_cast<size_t>(width) * height * 3) {
     throw Error("screenshot: no pixels to write to " + path);
   }
-  if (stbi_write_png(path.c_str(), width, height, 3, rgb.data(), width * 3) == 0) {
-    throw Error("screenshot: cannot write " + path);
-  }
+  std::string ext = std::filesystem::path(path).extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  const bool jpeg = ext == ".jpg" || ext == ".jpeg";
+  const int ok = jpeg ? stbi_write_jpg(path.c_str(), width, height, 3, rgb.data(), 90)
+                      : stbi_write_png(path.c_str(), width, height, 3, rgb.data(), width * 3);
+  if (ok == 0) throw Error("screenshot: cannot write " + path);
 }
 
 struct OperatorWindow::Impl {
@@ -542,8 +548,7 @@ bool OperatorWindow::frame() {
   }
   // The VR arm at the displayed hand pose (IK seeded with the last), the real arm as reported.
   Pose hand;
-  const bool have_hand = feed.shown_hand.read(hand);
-  if (have_hand) {
+  if (feed.shown_hand.read(hand)) {
     JointVector q;
     if (m.kin.inverse(hand, m.q_shown, q)) m.q_shown = q;
     m.q_shown_deg = m.q_shown * kRadToDeg;
@@ -588,9 +593,12 @@ bool OperatorWindow::frame() {
   m.clear(Rect{0, layout_.joints.y, m.win_w, m.win_h - layout_.joints.y}, 0.06f);
   SceneView sv;
   sv.arm_joints = m.kin.jointPositions(m.q_shown);
+  // The real arm's ghost where it parts from the VR arm; where they coincide it would only
+  // speckle the VR arm (the two surfaces fight for the same depth).
   if (m.have_real) {
-    sv.show_real = true;
     sv.real_joints = m.kin.jointPositions(real.q);
+    for (size_t i = 0; i < sv.real_joints.size(); ++i)
+      sv.show_real = sv.show_real || (sv.real_joints[i] - sv.arm_joints[i]).norm() > kGhostShowM;
   }
   Pose target;
   if (feed.hand_target.read(target)) {
@@ -628,7 +636,7 @@ bool OperatorWindow::frame() {
       const std::string path = std::move(m.screenshot_path);
       m.screenshot_path.clear();
       try {
-        writePng(path, fb_w, fb_h, capture_);
+        writeImage(path, fb_w, fb_h, capture_);
         screenshot_written_ = true;
       } catch (const Error& e) {
         screenshot_error_ = e.what();

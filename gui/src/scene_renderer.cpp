@@ -383,16 +383,17 @@ void SceneRenderer::draw(const SceneView& view, const OrbitCamera& camera, int x
   glClear(GL_COLOR_BUFFER_BIT | GL_DEPTH_BUFFER_BIT);
 
   // This frame's vertices after the boxes, into the preallocated array and then uploaded in one
-  // piece: the opaque parts, then the ghost.
+  // piece: the opaque parts, the ghost, then the contact marker and force arrow.
   s.count = s.box_count;
   s.addArm(view.arm_joints, view.busy ? kBusyArmColour : opaque(kArmColour));
   if (view.show_target) s.addSphere(view.target, 0.015f, kTargetColour);
+  const size_t opaque_count = s.count;
+  if (view.show_real) s.addArm(view.real_joints, kGhostColour);
+  const size_t ghost_end = s.count;
   if (view.show_contact) {
     s.addSphere(view.contact_point, 0.012f, kContactColour);
     s.addArrow(view.contact_point, view.force_N, view.arrow_m_per_N);
   }
-  const size_t opaque_count = s.count;
-  if (view.show_real) s.addArm(view.real_joints, kGhostColour);
   glBindVertexArray(s.vao);
   glBindBuffer(GL_ARRAY_BUFFER, s.vbo);
   glBufferSubData(GL_ARRAY_BUFFER, static_cast<GLintptr>(s.box_count * sizeof(Vertex)),
@@ -418,13 +419,23 @@ void SceneRenderer::draw(const SceneView& view, const OrbitCamera& camera, int x
 
   // The ghost last, blended over the opaque scene, back faces included; no depth writes, so that
   // its overlapping parts do not hide one another.
-  if (s.count > opaque_count) {
+  if (ghost_end > opaque_count) {
     glDisable(GL_CULL_FACE);
     glEnable(GL_BLEND);
     glBlendFuncSeparate(GL_SRC_ALPHA, GL_ONE_MINUS_SRC_ALPHA, GL_ONE, GL_ONE_MINUS_SRC_ALPHA);
     glDepthMask(GL_FALSE);
     glDrawArrays(GL_TRIANGLES, static_cast<GLint>(opaque_count),
-                 static_cast<GLsizei>(s.count - opaque_count));
+                 static_cast<GLsizei>(ghost_end - opaque_count));
+  }
+
+  // The contact and its force over everything: pressing down, the force points up the tool and
+  // would be hidden inside it.
+  if (s.count > ghost_end) {
+    glEnable(GL_CULL_FACE);
+    glDisable(GL_BLEND);
+    glDisable(GL_DEPTH_TEST);
+    glDrawArrays(GL_TRIANGLES, static_cast<GLint>(ghost_end),
+                 static_cast<GLsizei>(s.count - ghost_end));
   }
 
   saved.restore();

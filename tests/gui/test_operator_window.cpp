@@ -2,13 +2,17 @@
 // process: the pixels it presents, its joint readout, and its camera buttons and pointer drags
 // reaching the slave through the same paths a person's clicks take (synthetic X events, XTest).
 #include <doctest/doctest.h>
+#include <stb_image.h>
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <filesystem>
 #include <functional>
 #include <memory>
 
 #include "tele/core/clock.hpp"
+#include "tele/core/error.hpp"
 #include "tele/engine/master_engine.hpp"
 #include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
@@ -210,4 +214,32 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
         },
         10.0));
   }
+}
+
+TEST_CASE("screenshots are written as PNG, or JPEG for .jpg, and bad ones say why") {
+  constexpr int kW = 64;
+  constexpr int kH = 32;
+  std::vector<uint8_t> rgb(kW * kH * 3);
+  for (size_t i = 0; i < rgb.size(); ++i) rgb[i] = static_cast<uint8_t>((i / 3 % kW) * 4);
+  const std::string dir = std::filesystem::temp_directory_path() / "tele_test_write_image";
+  std::filesystem::create_directories(dir);
+  for (const char* name : {"a.png", "a.jpg"}) {
+    CAPTURE(name);
+    const std::string path = dir + "/" + name;
+    gui::writeImage(path, kW, kH, rgb);
+    int w = 0;
+    int h = 0;
+    int n = 0;
+    unsigned char* back = stbi_load(path.c_str(), &w, &h, &n, 3);
+    REQUIRE(back != nullptr);
+    CHECK(w == kW);
+    CHECK(h == kH);
+    int worst = 0;
+    for (size_t i = 0; i < rgb.size(); ++i) worst = std::max(worst, std::abs(back[i] - rgb[i]));
+    stbi_image_free(back);
+    // PNG is lossless; the JPEG of a smooth ramp stays within a few levels.
+    CHECK(worst <= (std::string(name) == "a.png" ? 0 : 12));
+  }
+  CHECK_THROWS_AS(gui::writeImage(dir + "/b.png", kW, kH + 1, rgb), Error);
+  CHECK_THROWS_AS(gui::writeImage("/dev/null/b.png", kW, kH, rgb), Error);
 }

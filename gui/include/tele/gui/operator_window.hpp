@@ -80,7 +80,7 @@ class OperatorWindow {
   // one caller) at its own pace.
   void setStatus(const MasterStatus& status);
 
-  // Writes the next frame presented as a PNG at `path`: screenshotWritten() once done, or
+  // Writes the next frame presented at `path` (writeImage()): screenshotWritten() once done, or
   // screenshotError() saying why it could not be (the session goes on either way).
   void requestScreenshot(const std::string& path);
   [[nodiscard]] bool screenshotWritten() const noexcept { return screenshot_written_; }
@@ -113,7 +113,8 @@ class OperatorWindow {
   std::string screenshot_error_;
 };
 
-// Writes RGB pixels (rows top down) as a PNG. Throws tele::Error when it cannot.
-void writePng(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb);
+// Writes RGB pixels (rows top down) as a PNG, or as a JPEG (quality 90) when `path` ends in
+// .jpg or .jpeg. Throws tele::Error when it cannot.
+void writeImage(const std::string& path, int width, int height, const std::vector<uint8_t>& rgb);
 
 }  // namespace tele::gui

@@ -35,7 +35,8 @@ struct SceneView {
   bool show_target = false;
   Vec3 target = Vec3::Zero();
   // The measured contact force, an arrow of length force_N * arrow_m_per_N from `contact_point`
-  // along the force, with a marker at the point. No arrow below 0.05 N.
+  // along the force, with a marker at the point, both drawn over the scene (pressing down, the
+  // force points up the tool, which would hide it). No arrow below 0.05 N.
   bool show_contact = false;
   Vec3 contact_point = Vec3::Zero();
   Vec3 force_N = Vec3::Zero();
