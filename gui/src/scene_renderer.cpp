@@ -38,8 +38,8 @@ Rgba opaque(const std::array<float, 3>& c) {
   return {c[0], c[1], c[2], 1.0f};
 }
 
-// Positions and normals arrive in the base frame, placed on the CPU, so that the scene is three
-// draw calls sharing one uniform rather than one call with its own uniforms per part.
+// Positions and normals arrive in the base frame, placed on the CPU, so that the scene is four
+// draw calls at most (boxes, solid parts, ghost, contact) sharing one uniform.
 const char* const kVertexShader = R"(#version 330 core
 layout(location = 0) in vec3 a_position;
 layout(location = 1) in vec3 a_normal;
