@@ -30,11 +30,17 @@ tele_add_test(test_threads
   SOURCES threads/test_spsc_ring.cpp threads/test_mailbox.cpp threads/test_periodic_thread.cpp
           threads/test_rt_log.cpp threads/test_rt_guard.cpp
   LIBS tele::threads tele_rt_guard LABELS threaded)
+# Counting global operator new (support/counting_new.hpp), for tests of code that must not
+# allocate outside a real-time section: link it into a test executable, never into a library.
+add_library(tele_counting_new OBJECT support/counting_new.cpp)
+target_include_directories(tele_counting_new PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(tele_counting_new PRIVATE tele_options)
+
 tele_add_test(test_drivers
   SOURCES drivers/test_kinematics.cpp drivers/test_motion_planner.cpp drivers/test_sim_arm.cpp
           drivers/test_sim_fts.cpp drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
           drivers/test_arm_mirror.cpp drivers/test_pointer_stylus.cpp
-  LIBS tele::drivers tele_rt_guard)
+  LIBS tele::drivers tele_rt_guard tele_counting_new)
 tele_add_test(test_video
   SOURCES video/test_jpeg.cpp video/test_frame_pool.cpp video/test_sliced_jpeg_decoder.cpp
           video/test_frame_exchange.cpp
@@ -105,7 +111,8 @@ function(tele_add_gui_test name)
   set_tests_properties(${name} PROPERTIES LABELS gui ENVIRONMENT
     "LIBGL_ALWAYS_SOFTWARE=1;ASAN_OPTIONS=detect_leaks=0:alloc_dealloc_mismatch=0")
 endfunction()
-tele_add_gui_test(test_gui_scene SOURCES gui/test_scene_renderer.cpp LIBS tele::gui_scene glfw)
+tele_add_gui_test(test_gui_scene SOURCES gui/test_scene_renderer.cpp
+  LIBS tele::gui_scene glfw tele_counting_new)
 tele_add_gui_test(test_gui_window
   SOURCES gui/test_operator_window.cpp gui/x_input.cpp
   LIBS tele::gui tele::engine X11::X11 X11::Xtst PkgConfig::STB)

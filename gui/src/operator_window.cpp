@@ -103,8 +103,7 @@ struct OperatorWindow::Impl {
         kin(ArmGeometry{}),
         cell(WorkCell::standard()),
         device_in_base(deviceInBase(p)),
-        q_shown(ArmGeometry{}.q_home),
-        q_shown_deg(q_shown * kRadToDeg) {}
+        q_shown(ArmGeometry{}.q_home) {}
 
   MasterEngine& engine;
   Profile profile;
@@ -131,9 +130,8 @@ struct OperatorWindow::Impl {
   MasterStatus status;
   bool have_status = false;
   JointVector q_shown;
-  JointVector q_shown_deg;
   bool have_real = false;
-  JointVector q_real_deg = JointVector::Zero();
+  JointVector q_real = JointVector::Zero();
   PlotRing plot_delay;
   PlotRing plot_force;
   float delay_max = 0.0f;
@@ -371,10 +369,10 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
       ImGui::TableNextColumn();
       ImGui::Text("J%d", j + 1);
       ImGui::TableNextColumn();
-      ImGui::Text("%8.2f", q_shown_deg[j]);
+      ImGui::Text("%8.2f", q_shown[j] * kRadToDeg);
       ImGui::TableNextColumn();
       if (have_real) {
-        ImGui::Text("%8.2f", q_real_deg[j]);
+        ImGui::Text("%8.2f", q_real[j] * kRadToDeg);
       } else {
         ImGui::TextUnformatted("-");
       }
@@ -395,41 +393,40 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
   ImGui::Begin("Camera", nullptr, kPanel);
   const float bw = (static_cast<float>(l.camera.w) - 40.0f) / 3.0f;
   const ImVec2 b(bw, 36.0f);
-  net::CameraControlMsg c;
-  c.op = net::CameraOp::kZoomSteps;
-  c.zoom_steps = 1;
-  cameraButton("Zoom in", c, b);
-  ImGui::SameLine();
-  c.op = net::CameraOp::kPanTiltSteps;
-  c.zoom_steps = 0;
-  c.tilt_steps = 1;
-  cameraButton("Tilt up", c, b);
-  ImGui::SameLine();
-  c = net::CameraControlMsg{};
-  c.op = net::CameraOp::kZoomSteps;
-  c.zoom_steps = -1;
-  cameraButton("Zoom out", c, b);
-  c = net::CameraControlMsg{};
-  c.op = net::CameraOp::kPanTiltSteps;
-  c.pan_steps = 1;
-  cameraButton("Pan left", c, b);
-  ImGui::SameLine();
-  c = net::CameraControlMsg{};
-  c.op = net::CameraOp::kSetPanTilt;
-  cameraButton("Home", c, b);
-  ImGui::SameLine();
-  c = net::CameraControlMsg{};
-  c.op = net::CameraOp::kPanTiltSteps;
-  c.pan_steps = -1;
-  cameraButton("Pan right", c, b);
-  c = net::CameraControlMsg{};
-  c.op = net::CameraOp::kPanTiltSteps;
-  c.tilt_steps = -1;
-  ImGui::Dummy(ImVec2(bw, 1.0f));
-  ImGui::SameLine();
-  cameraButton("Tilt down", c, b);
+  // Three rows of three: zoom at the top corners, pan left and right, tilt up and down around
+  // home (a null label leaves a gap).
+  struct Step {
+    const char* label;
+    net::CameraOp op;
+    int16_t zoom, pan, tilt;
+  };
+  static constexpr Step kGrid[9] = {
+      {"Zoom in", net::CameraOp::kZoomSteps, 1, 0, 0},
+      {"Tilt up", net::CameraOp::kPanTiltSteps, 0, 0, 1},
+      {"Zoom out", net::CameraOp::kZoomSteps, -1, 0, 0},
+      {"Pan left", net::CameraOp::kPanTiltSteps, 0, 1, 0},
+      {"Home", net::CameraOp::kSetPanTilt, 0, 0, 0},
+      {"Pan right", net::CameraOp::kPanTiltSteps, 0, -1, 0},
+      {nullptr, net::CameraOp::kPanTiltSteps, 0, 0, 0},
+      {"Tilt down", net::CameraOp::kPanTiltSteps, 0, 0, -1},
+      {nullptr, net::CameraOp::kPanTiltSteps, 0, 0, 0},
+  };
+  for (int i = 0; i < 9; ++i) {
+    if (i % 3 != 0) ImGui::SameLine();
+    const Step& g = kGrid[i];
+    if (!g.label) {
+      ImGui::Dummy(b);
+      continue;
+    }
+    net::CameraControlMsg c;
+    c.op = g.op;
+    c.zoom_steps = g.zoom;
+    c.pan_steps = g.pan;
+    c.tilt_steps = g.tilt;
+    cameraButton(g.label, c, b);
+  }
   const bool following = have_status && status.camera_valid && status.camera.follow_hand;
-  c = net::CameraControlMsg{};
+  net::CameraControlMsg c;
   c.op = net::CameraOp::kFollowHand;
   c.on = !following;
   cameraButton(following ? "Follow hand: on" : "Follow hand: off", c, ImVec2(3 * bw + 16, 36.0f));
@@ -526,8 +523,8 @@ Rect OperatorWindow::buttonRect(const std::string& label) const {
   return it == impl_->button_rects.end() ? Rect{} : it->second;
 }
 
-const JointVector& OperatorWindow::shownJointsDeg() const noexcept {
-  return impl_->q_shown_deg;
+JointVector OperatorWindow::shownJointsDeg() const noexcept {
+  return impl_->q_shown * kRadToDeg;
 }
 
 bool OperatorWindow::frame() {
@@ -551,11 +548,10 @@ bool OperatorWindow::frame() {
   if (feed.shown_hand.read(hand)) {
     JointVector q;
     if (m.kin.inverse(hand, m.q_shown, q)) m.q_shown = q;
-    m.q_shown_deg = m.q_shown * kRadToDeg;
   }
   net::ArmStateMsg real;
   m.have_real = feed.arm_state.read(real);
-  if (m.have_real) m.q_real_deg = real.q * kRadToDeg;
+  if (m.have_real) m.q_real = real.q;
   HapticLive live;
   (void)feed.haptic.read(live);  // zeros until the haptic loop's first tick
   // A plot point every 1/30 s: the largest value the frames since the last point saw.
@@ -596,7 +592,7 @@ bool OperatorWindow::frame() {
   // The real arm's ghost where it parts from the VR arm; where they coincide it would only
   // speckle the VR arm (the two surfaces fight for the same depth).
   if (m.have_real) {
-    sv.real_joints = m.kin.jointPositions(real.q);
+    sv.real_joints = m.kin.jointPositions(m.q_real);
     for (size_t i = 0; i < sv.real_joints.size(); ++i)
       sv.show_real = sv.show_real || (sv.real_joints[i] - sv.arm_joints[i]).norm() > kGhostShowM;
   }

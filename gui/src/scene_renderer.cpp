@@ -66,6 +66,16 @@ void main() {
 }
 )";
 
+// A shader's or a program's info log, through its pair of GL query functions.
+template <typename GetIv, typename GetLog>
+std::string infoLog(GLuint object, GetIv get_iv, GetLog get_log) {
+  GLint length = 0;
+  get_iv(object, GL_INFO_LOG_LENGTH, &length);
+  std::string log(static_cast<size_t>(std::max(length, 1)), '\0');
+  get_log(object, length, nullptr, log.data());
+  return log.c_str();
+}
+
 GLuint compileShader(GLenum type, const char* source) {
   const GLuint shader = glCreateShader(type);
   glShaderSource(shader, 1, &source, nullptr);
@@ -73,13 +83,10 @@ GLuint compileShader(GLenum type, const char* source) {
   GLint ok = GL_FALSE;
   glGetShaderiv(shader, GL_COMPILE_STATUS, &ok);
   if (ok == GL_TRUE) return shader;
-  GLint length = 0;
-  glGetShaderiv(shader, GL_INFO_LOG_LENGTH, &length);
-  std::string log(static_cast<size_t>(std::max(length, 1)), '\0');
-  glGetShaderInfoLog(shader, length, nullptr, log.data());
+  const std::string log = infoLog(shader, glGetShaderiv, glGetShaderInfoLog);
   glDeleteShader(shader);
   throw Error(std::string("scene renderer: ") + (type == GL_VERTEX_SHADER ? "vertex" : "fragment") +
-              " shader failed to compile: " + log.c_str());
+              " shader failed to compile: " + log);
 }
 
 GLuint linkProgram() {
@@ -101,12 +108,9 @@ GLuint linkProgram() {
   GLint ok = GL_FALSE;
   glGetProgramiv(program, GL_LINK_STATUS, &ok);
   if (ok == GL_TRUE) return program;
-  GLint length = 0;
-  glGetProgramiv(program, GL_INFO_LOG_LENGTH, &length);
-  std::string log(static_cast<size_t>(std::max(length, 1)), '\0');
-  glGetProgramInfoLog(program, length, nullptr, log.data());
+  const std::string log = infoLog(program, glGetProgramiv, glGetProgramInfoLog);
   glDeleteProgram(program);
-  throw Error(std::string("scene renderer: shader program failed to link: ") + log.c_str());
+  throw Error("scene renderer: shader program failed to link: " + log);
 }
 
 // A unit mesh in its own frame: a triangle soup of points with their normals, each triangle

@@ -2,35 +2,16 @@
 // do not allocate (this file replaces the global operator new with a counting one).
 #include <doctest/doctest.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
-#include <new>
 #include <random>
 
+#include "counting_new.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/drivers/kinematics.hpp"
 #include "tele/drivers/scripted_operator.hpp"
 #include "tele/drivers/sim_arm.hpp"
 #include "tele/drivers/sim_fts.hpp"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-// Counting replacements of the global allocation functions (the array and nothrow forms forward
-// to these).
-void* operator new(std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept {
-  std::free(p);
-}
-void operator delete(void* p, std::size_t) noexcept {
-  std::free(p);
-}
 
 namespace {
 
@@ -286,7 +267,7 @@ TEST_CASE("drivers: real-time paths do not allocate") {
   JointVector q;
   double sink = 0.0;
 
-  const long before = g_allocations.load();
+  const long before = tele::test::newCalls();
   for (int64_t i = 0; i < 3000; ++i) {
     const int64_t now_ns = i * tele::kNsPerMs;
     const tele::HapticSample s = op.read(now_ns);
@@ -300,7 +281,7 @@ TEST_CASE("drivers: real-time paths do not allocate") {
     sink += tele::sphereContact(cell, arm.state().X_base_hand.p, 0.01, c) ? 1.0 : 0.0;
   }
   arm.hold(3000 * tele::kNsPerMs);
-  const long after = g_allocations.load();
+  const long after = tele::test::newCalls();
   CHECK(after == before);
   CHECK(std::isfinite(sink));
 }

@@ -4,31 +4,14 @@
 // replaces the global operator new with a counting one) that draw() does not allocate.
 #include <doctest/doctest.h>
 
-#include <atomic>
 #include <cmath>
 #include <cstdlib>
-#include <new>
 #include <ostream>
 #include <string>
 
+#include "counting_new.hpp"
 #include "gl_test_context.hpp"
 #include "tele/gui/scene_renderer.hpp"
-
-namespace {
-std::atomic<long> g_allocations{0};
-}  // namespace
-
-void* operator new(std::size_t n) {
-  g_allocations.fetch_add(1, std::memory_order_relaxed);
-  if (void* p = std::malloc(n == 0 ? 1 : n)) return p;
-  throw std::bad_alloc();
-}
-void operator delete(void* p) noexcept {
-  std::free(p);
-}
-void operator delete(void* p, std::size_t) noexcept {
-  std::free(p);
-}
 
 namespace {
 
@@ -351,9 +334,9 @@ TEST_CASE_FIXTURE(SceneFixture, "draw allocates nothing") {
   view.show_contact = true;
   view.force_N = Vec3(0.0, 0.0, 5.0);
   scene.draw(view, camera, 0, 0, kFull.w, kFull.h);
-  const long before = g_allocations.load();
+  const long before = tele::test::newCalls();
   for (int i = 0; i < 5; ++i) scene.draw(view, camera, 0, 0, kFull.w, kFull.h);
-  CHECK(g_allocations.load() == before);
+  CHECK(tele::test::newCalls() == before);
 }
 
 TEST_CASE("OrbitCamera: orthonormal axes, front view at yaw 0, focus at the centre") {

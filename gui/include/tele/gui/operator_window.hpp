@@ -97,7 +97,7 @@ class OperatorWindow {
   // The camera frame the last frame() showed (null before the first), unchanged until the next.
   [[nodiscard]] const video::RgbFrame* shownFrame() const noexcept { return shown_; }
   // The VR arm's joint angles (deg) the readout showed last.
-  [[nodiscard]] const JointVector& shownJointsDeg() const noexcept;
+  [[nodiscard]] JointVector shownJointsDeg() const noexcept;
 
   // Frames, frame rate, frame time, camera frames shown and their capture-to-screen latency.
   [[nodiscard]] nlohmann::json metrics() const;
