@@ -22,6 +22,18 @@ option(TELE_WERROR "Treat warnings as errors" OFF)
 option(TELE_BUILD_TESTS "Build the test suite" ${TELE_TOP_LEVEL})
 option(TELE_BUILD_PERF "Build benchmarks and perf tools" ${TELE_TOP_LEVEL})
 set(TELE_SANITIZE "" CACHE STRING "Sanitizers: empty, 'address,undefined' or 'thread'")
+# libFuzzer targets (tests/fuzz, docs/fuzzing.md; scripts/fuzz.sh): clang only; the whole build
+# gets ASan+UBSan and libFuzzer's coverage instrumentation, the libraries included.
+option(TELE_FUZZ "Build the libFuzzer targets (clang; implies TELE_SANITIZE=address,undefined)" OFF)
+if(TELE_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "TELE_FUZZ=ON needs clang: configure with -DCMAKE_CXX_COMPILER=clang++")
+  endif()
+  if(TELE_SANITIZE AND NOT TELE_SANITIZE STREQUAL "address,undefined")
+    message(FATAL_ERROR "TELE_FUZZ=ON builds with address,undefined, not '${TELE_SANITIZE}'")
+  endif()
+  set(TELE_SANITIZE "address,undefined")
+endif()
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -44,6 +56,9 @@ if(TELE_SANITIZE)
   target_compile_options(tele_options INTERFACE -fsanitize=${TELE_SANITIZE} -fno-omit-frame-pointer
                                                 -fno-sanitize-recover=all)
   target_link_options(tele_options INTERFACE -fsanitize=${TELE_SANITIZE})
+  if(TELE_FUZZ)
+    target_compile_options(tele_options INTERFACE -fsanitize=fuzzer-no-link)
+  endif()
   if(TELE_SANITIZE MATCHES "thread" AND CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
     # Asio's handler fences trip GCC's "atomic_thread_fence is not supported with TSan" warning.
     target_compile_options(tele_options INTERFACE -Wno-tsan)

@@ -14,6 +14,7 @@
 #include "tele/config/cli.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/net/secure_session.hpp"
 
 namespace fs = std::filesystem;
 using tele::app::ChildProcess;
@@ -73,12 +74,27 @@ int main(int argc, char** argv) {
     }
     if (args.duration_s <= 0) throw tele::ConfigError("--duration must be positive for tele-demo");
     window.check(args.duration_s, p.master.device);
+    // Both sides run here, so a key directory must hold all four keys.
+    if (!p.security.insecure && !p.security.key_dir.empty()) {
+      for (const char* side : {"master", "slave"}) {
+        (void)tele::net::readSecretKeyFile(p.security.key_dir + "/" + side + ".key");
+        (void)tele::net::readPublicKeyFile(p.security.key_dir + "/" + side + ".pub");
+      }
+    }
     fs::create_directories(dir);
     const fs::path bin = fs::read_symlink("/proc/self/exe").parent_path();
     std::vector<std::string> common = {"--profile", args.profile};
     for (const auto& s : args.overrides()) {
       common.push_back("--set");
       common.push_back(s);
+    }
+    std::string keys_note;
+    if (!p.security.insecure && p.security.key_dir.empty()) {
+      // No keys named: identities for this run only, made fresh in the metrics directory.
+      const std::string keys = fs::absolute(fs::path(dir) / "keys").string();
+      tele::net::writeKeyDir(keys);
+      common.insert(common.end(), {"--set", "security.key_dir=" + keys});
+      keys_note = ", keys made for this run in " + keys;
     }
     auto argvFor = [&](const std::string& exe, const std::string& side,
                        std::vector<std::string> extra) {
@@ -103,7 +119,8 @@ int main(int argc, char** argv) {
               << (p.link.enabled ? fixed(p.link.to_slave.delay_ms, 2) + " ms one way, jitter " +
                                        fixed(p.link.to_slave.jitter_ms, 2) + " ms"
                                  : std::string("off (direct)"))
-              << ", " << fixed(args.duration_s, 1) << " s" << std::endl;
+              << ", " << fixed(args.duration_s, 1) << " s, link security "
+              << (p.security.insecure ? "OFF (--insecure)" : "on") << keys_note << std::endl;
 
     // Start slave, link and master in that order, each once the previous is ready.
     auto slave = std::make_unique<ChildProcess>("tele-slave", argvFor("tele-slave", "slave", {}),
@@ -198,7 +215,18 @@ int main(int argc, char** argv) {
               << "Wake latency p99: haptic " << fixed(m["haptic_wake_latency_us"]["p99"], 1)
               << " us, slave control " << fixed(s["control_wake_latency_us"]["p99"], 1) << " us\n"
               << "Rejected datagrams: master " << m["rejected"]["total"] << ", slave "
-              << s["rejected"]["total"] << "\n";
+              << s["rejected"]["total"] << "\n"
+              << "Link security " << m["security"]["mode"].get<std::string>()
+              << ": rejected not authentic, master " << m["auth_rejected"] << ", slave "
+              << s["auth_rejected"] << "; replayed, master " << m["replay_rejected"] << ", slave "
+              << s["replay_rejected"] << "\n"
+              << "Safety: watchdog stops " << s["watchdog_stops"]
+              << " (the master's end counts as one), arm held for safety " << s["safety"]["stops"]
+              << " (last: " << s["safety"]["last_stop"].get<std::string>() << "), commands refused "
+              << s["safety"]["refused"] << ", e-stop "
+              << (s["safety"]["estop_engaged"].get<bool>() ? "ENGAGED" : "clear")
+              << "; force clamped " << m["safety"]["force_clamped"] << " ticks, rate-limited "
+              << m["safety"]["force_rate_limited"] << "\n";
     if (m.contains("video")) {
       const auto& v = m["video"];
       std::cout << "Video " << v["width"] << "x" << v["height"] << " at " << fixed(v["fps"], 1)

@@ -20,15 +20,24 @@
 
 namespace {
 
-// Reads camera commands (tele/engine/camera_command.hpp), one per line, from stdin until `stop`
-// or end of input, and sends each to the slave's camera. read(2) after poll(2) never blocks, so
-// the loop sees a stop request within 200 ms whatever arrives.
-void readCameraCommands(tele::MasterEngine& engine, const std::stop_token& stop) {
+// Whether this process may read its terminal: stdin is one and we are its foreground (a
+// background job reading it would be stopped by SIGTTIN).
+bool terminalIsOurs() {
+  return isatty(STDIN_FILENO) == 1 && tcgetpgrp(STDIN_FILENO) == getpgrp();
+}
+
+// Reads commands, one per line, from stdin until `stop` or end of input: "e" engages the slave's
+// e-stop and "c" clears it (tele::MasterEngine::requestEStop); with `camera`, camera commands
+// (tele/engine/camera_command.hpp) go to the slave's camera. read(2) after poll(2) never
+// blocks, so the loop sees a stop request within 200 ms whatever arrives.
+void readCommands(tele::MasterEngine& engine, const std::stop_token& stop, bool camera) {
   std::string pending;
   char buf[512];
+  const bool tty = isatty(STDIN_FILENO) == 1;
   while (!stop.stop_requested()) {
     pollfd fd{STDIN_FILENO, POLLIN, 0};
     if (poll(&fd, 1, 200) <= 0) continue;
+    if (tty && !terminalIsOurs()) continue;  // moved to the background meanwhile
     const ssize_t n = read(STDIN_FILENO, buf, sizeof buf);
     if (n <= 0) return;  // end of input or error
     pending.append(buf, static_cast<size_t>(n));
@@ -36,6 +45,18 @@ void readCameraCommands(tele::MasterEngine& engine, const std::stop_token& stop)
       const std::string line = pending.substr(0, eol);
       pending.erase(0, eol + 1);
       if (line.empty()) continue;
+      if (line == "e" || line == "c") {
+        const uint32_t id = engine.requestEStop(line == "e");
+        std::cout << "e-stop: " << (line == "e" ? "engage" : "clear") << " requested (#" << id
+                  << ")" << std::endl;
+        continue;
+      }
+      if (!camera) {
+        std::cerr << "commands: 'e' engages the e-stop, 'c' clears it (camera commands need "
+                     "--camera-stdin)"
+                  << std::endl;
+        continue;
+      }
       tele::net::CameraControlMsg c;
       if (const std::string err = tele::parseCameraCommand(line, c); !err.empty()) {
         std::cerr << "camera: " << err << std::endl;
@@ -66,7 +87,11 @@ void printStatus(double t, const tele::MasterStatus& s) {
             << s.sync.motions_completed << " motions, discrepancy p95 "
             << fixed(s.sync.discrepancy_mm_p95, 1) << " mm, refused " << s.commands_refused
             << ", Fro(L) = " << fixed(s.sync.model.a_s_per_mm, 6) << " L + "
-            << fixed(s.sync.model.b_s, 4) << std::endl;
+            << fixed(s.sync.model.b_s, 4)
+            << (s.estop_engaged     ? " | E-STOP ENGAGED"
+                : s.estop_requested ? " | e-stop requested"
+                                    : "")
+            << std::endl;
 }
 
 // The window's loop on the main thread until it is closed, the duration has passed or a signal
@@ -130,7 +155,10 @@ int main(int argc, char** argv) {
   bool camera_stdin = false;
   app.add_flag("--camera-stdin", camera_stdin,
                "Read camera commands from stdin, one per line: zoom N, fov DEG, pan N, tilt N, "
-               "look PAN TILT, home, follow on|off");
+               "look PAN TILT, home, follow on|off (also e and c, below)");
+  app.footer(
+      "With stdin a terminal (or --camera-stdin), a line \"e\" engages the slave's e-stop and "
+      "\"c\" clears it.");
   return tele::runMain(argc, argv, app, [&] {
     const tele::Profile p = args.load();
     if (args.print_profile) {
@@ -157,8 +185,9 @@ int main(int argc, char** argv) {
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
     // Asked to stop and joined on every way out of this scope.
     std::jthread reader;
-    if (camera_stdin) {
-      reader = std::jthread([&](std::stop_token st) { readCameraCommands(engine, st); });
+    if (camera_stdin || terminalIsOurs()) {
+      reader = std::jthread([&](std::stop_token st) { readCommands(engine, st, camera_stdin); });
+      if (!camera_stdin) std::cout << "tele-master: type e (e-stop) or c (clear)" << std::endl;
     }
     using tele::app::fixed;
     bool ok = true;

@@ -8,7 +8,8 @@ add_library(tele_engine STATIC
   src/compositor.cpp
   src/camera_command.cpp
   src/command_gate.cpp
-  src/vr_sync.cpp)
+  src/vr_sync.cpp
+  src/link_security.cpp)
 add_library(tele::engine ALIAS tele_engine)
 target_include_directories(tele_engine PUBLIC include)
 target_link_libraries(tele_engine PUBLIC tele::config tele::drivers tele::video tele::net tele::threads tele::core

@@ -4,8 +4,11 @@
 //
 // No globals, no executables: construct the engines with drivers and a profile, start, read
 // status while running, stop, read metrics.
+#include <unistd.h>
+
 #include <atomic>
 #include <cmath>
+#include <filesystem>
 #include <iostream>
 #include <thread>
 
@@ -13,6 +16,7 @@
 #include "tele/engine/master_engine.hpp"
 #include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
+#include "tele/net/secure_session.hpp"
 
 namespace {
 
@@ -44,11 +48,20 @@ class CircleStylus final : public tele::HapticDevice {
 
 int main() {
   try {
+    // The link is authenticated and encrypted: each side needs its identity and the peer's
+    // public key. Both engines run here, so one directory holds all four keys (tele-keygen
+    // makes the same); on two machines each keeps its own secret key and the peer's public one.
+    const std::string keys =
+        (std::filesystem::temp_directory_path() / ("tele-embed-keys-" + std::to_string(::getpid())))
+            .string();
+    tele::net::writeKeyDir(keys);
+
     // One profile for both engines: a direct loopback link (no emulator process), any free
     // port for the slave, the master told where it landed.
     tele::Profile profile = tele::loadProfile(
         "default", {"link.enabled=false", "net.slave_control_port=0", "net.slave_video_port=0",
-                    "video.width=640", "video.height=480", "realtime.lock_memory=false"});
+                    "video.width=640", "video.height=480", "realtime.lock_memory=false",
+                    "security.key_dir=" + keys});
 
     tele::SimSlaveDevices slave_devices(profile);
     tele::SlaveEngine slave(profile, slave_devices.mirrored, slave_devices.fts,
@@ -75,13 +88,14 @@ int main() {
     std::cout << "master: " << m["ft_samples_received"] << " FT samples, delay p50 "
               << m["ft_delay_ms"]["p50"] << " ms; slave: " << sm["commands_received"]
               << " commands, " << sm["arm"]["motions"] << " motions; video " << m["frames_decoded"]
-              << " frames decoded\n";
+              << " frames decoded; security " << m["security"]["mode"].get<std::string>() << "\n";
+    std::filesystem::remove_all(keys);
     // The example doubles as a test: it must have moved the arm, carried force back and shown
-    // the camera.
-    const bool ok = m["ft_samples_received"].get<uint64_t>() > 1000 &&
-                    sm["commands_applied"].get<uint64_t>() > 100 &&
-                    sm["arm"]["motions"].get<uint64_t>() >= 1 &&
-                    m["frames_decoded"].get<uint64_t>() >= 1;
+    // the camera, over the secured link.
+    const bool ok =
+        m["security"]["mode"] == "secure" && m["ft_samples_received"].get<uint64_t>() > 1000 &&
+        sm["commands_applied"].get<uint64_t>() > 100 && sm["arm"]["motions"].get<uint64_t>() >= 1 &&
+        m["frames_decoded"].get<uint64_t>() >= 1;
     return ok ? 0 : 1;
   } catch (const std::exception& e) {
     std::cerr << "embed_engines: " << e.what() << "\n";

@@ -4,7 +4,11 @@ add_library(tele_net STATIC
   src/clock_sync.cpp
   src/link_emulator.cpp
   src/video_fragmenter.cpp
-  src/frame_reassembly.cpp)
+  src/frame_reassembly.cpp
+  src/secure_session.cpp)
 add_library(tele::net ALIAS tele_net)
 target_include_directories(tele_net PUBLIC include)
-target_link_libraries(tele_net PUBLIC tele::core tele_asio nlohmann_json::nlohmann_json PRIVATE tele_options)
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+target_link_libraries(tele_net PUBLIC tele::core tele_asio nlohmann_json::nlohmann_json
+                      PRIVATE PkgConfig::SODIUM tele_options)

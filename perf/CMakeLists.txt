@@ -17,6 +17,10 @@ target_link_libraries(tele-bare-loop PRIVATE tele::threads CLI11::CLI11
 add_executable(codec_bench net/codec_bench.cpp)
 target_link_libraries(codec_bench PRIVATE tele::net benchmark::benchmark tele_options)
 
+# The link's authenticated encryption per FT sample and per video frame, against the plain path.
+add_executable(tele-crypto-bench net/crypto_bench.cpp)
+target_link_libraries(tele-crypto-bench PRIVATE tele::net CLI11::CLI11 tele_options)
+
 # Force path end to end: tele-demo sessions beside the bare loop, medians over repeats.
 add_executable(tele-ft-bench ft_path_bench.cpp)
 target_link_libraries(tele-ft-bench PRIVATE tele::config CLI11::CLI11 tele_options)
@@ -63,3 +67,10 @@ target_link_libraries(decode_bench PRIVATE tele::video tele::drivers ${TELE_TURB
 add_executable(tele-window-bench window_bench.cpp)
 target_link_libraries(tele-window-bench PRIVATE tele_sweep tele_options)
 add_dependencies(tele-window-bench tele-demo tele-master tele-slave tele-link tele-bare-loop)
+
+# Soak (issue 6): one long tele-demo session (10 minutes at 1280x720, 30 fps) beside the bare
+# loop, each process's resident memory sampled every second; results.csv, summary.md, rss.csv.
+# The report code (soak_report.cpp) is tested by test_perf.
+add_executable(tele-soak soak.cpp soak_report.cpp)
+target_link_libraries(tele-soak PRIVATE tele_sweep tele_options)
+add_dependencies(tele-soak tele-demo tele-master tele-slave tele-link tele-bare-loop)

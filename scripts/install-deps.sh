@@ -8,7 +8,10 @@ packages=(
   libeigen3-dev libturbojpeg0-dev libjpeg62-turbo-dev
   libboost-dev libasio-dev libspdlog-dev libfmt-dev
   doctest-dev libtomlplusplus-dev nlohmann-json3-dev libcli11-dev libbenchmark-dev
+  libsodium-dev
   clang-format clang-tidy
+  # The libFuzzer targets (scripts/fuzz.sh): clang and its compiler-rt (libFuzzer, sanitizers).
+  clang libclang-rt-dev
   # The operator window (gui/) and its tests under Xvfb with Mesa's software renderer.
   libglfw3-dev libepoxy-dev libimgui-dev libstb-dev libxtst-dev
   xvfb xauth libgl1-mesa-dri

@@ -47,35 +47,49 @@ tele_add_test(test_video
   LIBS tele::video tele::drivers tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
-          net/test_video_fragments.cpp
+          net/test_video_fragments.cpp net/test_secure_session.cpp
   LIBS tele::net tele_rt_guard LABELS threaded)
 tele_add_test(test_config
   SOURCES config/test_profile.cpp config/test_motion_model_file.cpp
   LIBS tele::config)
 tele_add_test(test_engine
   SOURCES engine/test_phase_aligner.cpp engine/test_engines.cpp engine/test_camera_command.cpp
-          engine/test_command_gate.cpp engine/test_vr_sync.cpp
+          engine/test_command_gate.cpp engine/test_vr_sync.cpp engine/test_security.cpp
+          engine/test_safety.cpp
   LIBS tele::engine tele_rt_guard LABELS threaded)
 tele_add_test(test_integration
   SOURCES integration/test_processes.cpp
   LIBS tele::net tele::core LABELS "threaded;integration")
 target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
-add_dependencies(test_integration tele-demo tele-master tele-slave tele-link)
+add_dependencies(test_integration tele-demo tele-master tele-slave tele-link tele-keygen)
 set_tests_properties(test_integration PROPERTIES TIMEOUT 300)
+# Faults mid-session (issue 6): slave, link and master started one by one, killed, restarted
+# and the link changed under them; about 45 s, under AddressSanitizer too.
+tele_add_test(test_faults
+  SOURCES integration/test_faults.cpp
+  LIBS tele::net tele::core LABELS "threaded;integration")
+target_compile_definitions(test_faults PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-slave>")
+add_dependencies(test_faults tele-master tele-slave tele-link)
+set_tests_properties(test_faults PROPERTIES TIMEOUT 300)
+
+# Fuzz targets: their corpus replays (every build) and, with TELE_FUZZ=ON, the fuzzers.
+add_subdirectory(fuzz)
 
 # tele-sweep (perf/sweep): grid expansion, table and CSV, SVG figures; tele-sync-experiment's
-# report (perf/sync): session plan, CSVs, summary, figures. Built from the sources rather than the
-# perf library, so that the sanitizer builds (TELE_BUILD_PERF=OFF) test them too.
+# report (perf/sync): session plan, CSVs, summary, figures; tele-soak's report (perf/soak_report):
+# memory growth, results.csv, summary. Built from the sources rather than the perf library, so
+# that the sanitizer builds (TELE_BUILD_PERF=OFF) test them too.
 set(TELE_SWEEP_SRC ${PROJECT_SOURCE_DIR}/perf/sweep)
 set(TELE_SYNC_SRC ${PROJECT_SOURCE_DIR}/perf/sync)
 tele_add_test(test_perf
   SOURCES perf/test_sweep_grid.cpp perf/test_sweep_table.cpp perf/test_svg_plot.cpp
-          perf/test_sync_report.cpp
+          perf/test_sync_report.cpp perf/test_soak_report.cpp
           ${TELE_SWEEP_SRC}/sweep_grid.cpp ${TELE_SWEEP_SRC}/sweep_table.cpp
           ${TELE_SWEEP_SRC}/svg_plot.cpp ${TELE_SWEEP_SRC}/sweep_figures.cpp
-          ${TELE_SYNC_SRC}/sync_report.cpp
+          ${TELE_SYNC_SRC}/sync_report.cpp ${PROJECT_SOURCE_DIR}/perf/soak_report.cpp
   LIBS tele::config nlohmann_json::nlohmann_json)
-target_include_directories(test_perf PRIVATE ${TELE_SWEEP_SRC} ${TELE_SYNC_SRC})
+target_include_directories(test_perf PRIVATE ${TELE_SWEEP_SRC} ${TELE_SYNC_SRC}
+                                             ${PROJECT_SOURCE_DIR}/perf)
 # The real tele-sweep on a tiny grid (about 10 s), when the perf tools are built.
 if(TELE_BUILD_PERF)
   tele_add_test(test_sweep_integration

@@ -22,6 +22,9 @@ void addCommonOptions(CLI::App& app, CommonArgs& args) {
   app.add_option("--threading", args.threading,
                  "The master's processing policy: single or multi (as --set threading.mode=...)")
       ->check(CLI::IsMember({"single", "multi"}));
+  app.add_flag("--insecure", args.insecure,
+               "Plain datagrams, no authentication or encryption (lab use only: anyone who can "
+               "reach the ports can command the arm)");
 }
 
 int runMain(int argc, char** argv, CLI::App& app, const std::function<int()>& body) {

@@ -11,6 +11,7 @@
 #include <toml++/toml.h>
 
 #include "tele/core/error.hpp"
+#include "toml_text_check.hpp"
 
 namespace tele {
 namespace {
@@ -26,29 +27,6 @@ std::string tomlFloat(double v) {
   std::string s(buf, r.ptr);
   if (s.find_first_of(".eE") == std::string::npos) s += ".0";
   return s;
-}
-
-// A TOML basic string: quotes, backslashes and control characters escaped.
-std::string tomlString(const std::string& s) {
-  std::string out = "\"";
-  for (const char c : s) {
-    switch (c) {
-      case '"': out += "\\\""; break;
-      case '\\': out += "\\\\"; break;
-      case '\n': out += "\\n"; break;
-      case '\t': out += "\\t"; break;
-      case '\r': out += "\\r"; break;
-      default:
-        if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
-          char esc[8];
-          std::snprintf(esc, sizeof esc, "\\u%04x", static_cast<unsigned>(c));
-          out += esc;
-        } else {
-          out += c;
-        }
-    }
-  }
-  return out + "\"";
 }
 
 // Typed access to the [motion_model] keys, each error naming the file and the key.
@@ -128,8 +106,8 @@ std::string motionModelToml(const MotionModelFile& m) {
   s += "samples = " + std::to_string(f.n) + "    # motions fitted\n";
   s += "L_min_mm = " + tomlFloat(m.L_min_mm) + "    # range of the distances fitted\n";
   s += "L_max_mm = " + tomlFloat(m.L_max_mm) + "\n";
-  s += "arm = " + tomlString(m.arm) + "    # arm.model measured\n";
-  s += "profile = " + tomlString(m.profile) + "    # profile the calibration ran with\n";
+  s += "arm = " + detail::tomlQuote(m.arm) + "    # arm.model measured\n";
+  s += "profile = " + detail::tomlQuote(m.profile) + "    # profile the calibration ran with\n";
   return s;
 }
 
@@ -139,9 +117,11 @@ MotionModelFile readMotionModelFile(const std::string& path) {
   if (!in) throw ConfigError("cannot read motion model file '" + path + "'");
   std::stringstream ss;
   ss << in.rdbuf();
+  const std::string text = ss.str();
+  if (const auto why = detail::tomlTextProblem(text)) throw ConfigError(path + ":" + *why);
   toml::table root;
   try {
-    root = toml::parse(ss.str(), path);
+    root = toml::parse(text, path);
   } catch (const toml::parse_error& e) {
     const auto& b = e.source().begin;
     throw ConfigError(path + ":" + std::to_string(b.line) + ":" + std::to_string(b.column) + ": " +

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <functional>
 #include <map>
@@ -14,6 +15,7 @@
 #include "tele/config/motion_model_file.hpp"
 #include "tele/core/error.hpp"
 #include "tele/threads/realtime.hpp"
+#include "toml_text_check.hpp"
 
 namespace tele {
 
@@ -58,16 +60,13 @@ std::string showDouble(double v) {
   if (s.find_first_of(".eE") == std::string::npos && std::isfinite(v)) s += ".0";
   return s;
 }
-std::string quote(const std::string& s) {
-  return "\"" + s + "\"";
-}
 std::string showVec3(const std::array<double, 3>& a) {
   return "[" + showDouble(a[0]) + ", " + showDouble(a[1]) + ", " + showDouble(a[2]) + "]";
 }
 std::string showCpus(const std::vector<int>& c) {
   std::string s;
   for (size_t i = 0; i < c.size(); ++i) s += (i ? "," : "") + std::to_string(c[i]);
-  return quote(s);
+  return detail::tomlQuote(s);
 }
 
 // Schema builders: each binds a key to a field reached by a getter lambda.
@@ -109,13 +108,14 @@ KeyDef boolean(std::string key, F field) {
 }
 template <typename F>
 KeyDef text(std::string key, std::vector<std::string> choices, F field) {
-  return KeyDef{std::move(key),
-                Kind::kString,
-                0,
-                0,
-                std::move(choices),
-                [field](Profile& p, const Value& v) { field(p) = std::get<std::string>(v); },
-                [field](const Profile& p) { return quote(field(const_cast<Profile&>(p))); }};
+  return KeyDef{
+      std::move(key),
+      Kind::kString,
+      0,
+      0,
+      std::move(choices),
+      [field](Profile& p, const Value& v) { field(p) = std::get<std::string>(v); },
+      [field](const Profile& p) { return detail::tomlQuote(field(const_cast<Profile&>(p))); }};
 }
 template <typename F>
 KeyDef vec3(std::string key, double lo, double hi, F field) {
@@ -153,7 +153,7 @@ KeyDef strings(std::string key, F field) {
       [field](const Profile& p) {
         std::string s = "[";
         for (const auto& e : field(const_cast<Profile&>(p))) {
-          s += (s.size() > 1 ? ", " : "") + quote(e);
+          s += (s.size() > 1 ? ", " : "") + detail::tomlQuote(e);
         }
         return s + "]";
       }};
@@ -253,9 +253,27 @@ const std::vector<KeyDef>& schema() {
         "net.heartbeat_ms", 1, 10000, [](Profile & p) -> auto& { return p.net.heartbeat_ms; }));
     k.push_back(num(
         "net.clock_sync_ms", 10, 60000, [](Profile & p) -> auto& { return p.net.clock_sync_ms; }));
+
     k.push_back(num(
-        "net.link_timeout_ms", 5, 60000,
-        [](Profile & p) -> auto& { return p.net.link_timeout_ms; }));
+        "safety.link_timeout_ms", 5, 60000,
+        [](Profile & p) -> auto& { return p.safety.link_timeout_ms; }));
+    k.push_back(num(
+        "safety.ft_stale_ms", 1, 60000, [](Profile & p) -> auto& { return p.safety.ft_stale_ms; }));
+    k.push_back(vec3(
+        "safety.workspace_min_m", -10, 10,
+        [](Profile & p) -> auto& { return p.safety.workspace_min_m; }));
+    k.push_back(vec3(
+        "safety.workspace_max_m", -10, 10,
+        [](Profile & p) -> auto& { return p.safety.workspace_max_m; }));
+    k.push_back(num(
+        "safety.max_hand_speed_m_per_s", 0.001, 10,
+        [](Profile & p) -> auto& { return p.safety.max_hand_speed_m_per_s; }));
+    k.push_back(num(
+        "safety.max_joint_speed_rad_per_s", 0.001, 100,
+        [](Profile & p) -> auto& { return p.safety.max_joint_speed_rad_per_s; }));
+    k.push_back(num(
+        "safety.contact_stop_N", 0.1, 10000,
+        [](Profile & p) -> auto& { return p.safety.contact_stop_N; }));
 
     k.push_back(boolean(
         "realtime.enforce", [](Profile & p) -> auto& { return p.realtime.enforce; }));
@@ -453,6 +471,11 @@ const std::vector<KeyDef>& schema() {
         "log.level", {"trace", "debug", "info", "warn", "error", "off"},
         [](Profile & p) -> auto& { return p.log.level; }));
 
+    k.push_back(text(
+        "security.key_dir", {}, [](Profile & p) -> auto& { return p.security.key_dir; }));
+    k.push_back(boolean(
+        "security.insecure", [](Profile & p) -> auto& { return p.security.insecure; }));
+
     k.push_back(strings(
         "sweep.grid", [](Profile & p) -> auto& { return p.sweep.grid; }));
     k.push_back(num(
@@ -469,6 +492,21 @@ const KeyDef* findKey(const std::string& key) {
     if (k.key == key) return &k;
   }
   return nullptr;
+}
+
+// Keys that have moved: a profile still using the old name is told the new one.
+constexpr std::pair<const char*, const char*> kMovedKeys[] = {
+    {"net.link_timeout_ms", "safety.link_timeout_ms"},
+};
+
+// The error for a key the schema does not have, naming the new key of a moved one.
+ConfigError unknownKeyError(const std::string& where, const std::string& key) {
+  for (const auto& [old_key, new_key] : kMovedKeys) {
+    if (key == old_key) {
+      return ConfigError(where + ": key '" + key + "' has moved: use '" + new_key + "'");
+    }
+  }
+  return ConfigError(where + ": unknown key '" + key + "'");
 }
 
 // Converts a TOML node to the key's kind, checking the type and range.
@@ -515,8 +553,8 @@ Value convert(const KeyDef& def, const toml::node& node, const std::string& wher
       if (!def.choices.empty() &&
           std::find(def.choices.begin(), def.choices.end(), *s) == def.choices.end()) {
         std::string list;
-        for (const auto& c : def.choices) list += (list.empty() ? "" : ", ") + quote(c);
-        throw fail("= " + quote(*s) + " is not one of " + list);
+        for (const auto& c : def.choices) list += (list.empty() ? "" : ", ") + detail::tomlQuote(c);
+        throw fail("= " + detail::tomlQuote(*s) + " is not one of " + list);
       }
       return *s;
     }
@@ -594,6 +632,15 @@ void validate(const Profile& p, const std::string& where) {
         where + ": key 'sync.arm_state_hz' = " + showDouble(p.sync.arm_state_hz) +
         " must not exceed slave.control_rate_hz = " + showDouble(p.slave.control_rate_hz));
   }
+  for (size_t i = 0; i < 3; ++i) {
+    if (!(p.safety.workspace_min_m[i] < p.safety.workspace_max_m[i])) {
+      throw ConfigError(where +
+                        ": key 'safety.workspace_min_m' must be below "
+                        "safety.workspace_max_m on every axis (" +
+                        std::string(1, "xyz"[i]) + ": " + showDouble(p.safety.workspace_min_m[i]) +
+                        " is not below " + showDouble(p.safety.workspace_max_m[i]) + ")");
+    }
+  }
   if (p.video.width % 2 != 0 || p.video.height % 2 != 0) {
     throw ConfigError(where + ": keys 'video.width' and 'video.height' must be even (" +
                       std::to_string(p.video.width) + "x" + std::to_string(p.video.height) + ")");
@@ -623,8 +670,30 @@ std::optional<std::string> builtinProfileText(const std::string& name) {
   return std::nullopt;
 }
 
-Profile parseProfile(const std::string& toml_text, const std::string& source,
-                     const std::vector<std::string>& overrides) {
+namespace {
+
+// A message with its control characters and invalid UTF-8 escaped ("\n", "\xff"), so that it
+// prints as one line of text.
+std::string oneLine(const std::string& s) {
+  std::string out;
+  for (size_t i = 0, len = 1; i < s.size(); i += len) {
+    const char32_t c = detail::decodeUtf8(s, i, len);
+    if (c == '\n') {
+      out += "\\n";
+    } else if (c < 0x20 || c == 0x7f || (c == 0xFFFD && len == 1)) {
+      char esc[8];
+      std::snprintf(esc, sizeof esc, "\\x%02x", static_cast<unsigned char>(s[i]));
+      out += esc;
+    } else {
+      out.append(s, i, len);
+    }
+  }
+  return out;
+}
+
+Profile parseProfileText(const std::string& toml_text, const std::string& source,
+                         const std::vector<std::string>& overrides) {
+  if (const auto why = detail::tomlTextProblem(toml_text)) throw ConfigError(source + ":" + *why);
   toml::table table;
   try {
     table = toml::parse(toml_text, source);
@@ -643,7 +712,7 @@ Profile parseProfile(const std::string& toml_text, const std::string& source,
   });
   for (const auto& [key, node] : keys) {
     const KeyDef* def = findKey(key);
-    if (!def) throw ConfigError(source + ": unknown key '" + key + "'");
+    if (!def) throw unknownKeyError(source, key);
     def->set(p, convert(*def, *node, source));
   }
   // Command-line overrides, in order.
@@ -655,12 +724,16 @@ Profile parseProfile(const std::string& toml_text, const std::string& source,
     }
     const std::string key = o.substr(0, eq);
     const std::string value = o.substr(eq + 1);
+    if (!detail::validUtf8(o)) throw ConfigError(where + ": not valid UTF-8");
     const KeyDef* def = findKey(key);
-    if (!def) throw ConfigError(where + ": unknown key '" + key + "'");
+    if (!def) throw unknownKeyError(where, key);
     // String keys take the value as written (--set log.level=debug, realtime.haptic_cpus=1),
     // unless it is a quoted TOML string; other keys parse it as a TOML value.
     toml::table t;
     const bool text_key = def->kind == Kind::kString || def->kind == Kind::kCpuList;
+    if (const auto why = detail::tomlTextProblem(value, true)) {
+      throw ConfigError(where + ": " + *why);
+    }
     try {
       t = toml::parse("v = " + value);
       if (text_key && !t.get("v")->is_string()) t = toml::table{{"v", value}};
@@ -678,6 +751,18 @@ Profile parseProfile(const std::string& toml_text, const std::string& source,
   validate(p, source);
   p.profile.source = source;
   return p;
+}
+
+}  // namespace
+
+Profile parseProfile(const std::string& toml_text, const std::string& source,
+                     const std::vector<std::string>& overrides) {
+  // Every refusal is one line, whatever the text, key or override it quotes holds.
+  try {
+    return parseProfileText(toml_text, source, overrides);
+  } catch (const ConfigError& e) {
+    throw ConfigError(oneLine(e.what()));
+  }
 }
 
 Profile loadProfile(const std::string& name_or_path, const std::vector<std::string>& overrides) {

@@ -1,15 +1,17 @@
 #include "tele/core/force_mapping.hpp"
 
+#include <algorithm>
+
 namespace tele {
 
 ForceMapping::ForceMapping(const ForceMappingParams& params)
     : params_(params), R_device_base_(params.R_base_device.normalized().conjugate()) {}
 
-Vec3 ForceMapping::limitRate(const Vec3& wanted, double dt_s) noexcept {
+Vec3 ForceMapping::limitRate(const Vec3& wanted, double dt_s, double rate_N_per_s) noexcept {
   // !(dt_s > 0) also catches a NaN dt, which would otherwise latch NaN into last_ for good.
-  if (params_.max_force_rate_N_per_s <= 0.0 || !(dt_s > 0.0)) return wanted;
+  if (!(rate_N_per_s > 0.0) || !(dt_s > 0.0)) return wanted;
   const Vec3 step = wanted - last_;
-  const double max_step = params_.max_force_rate_N_per_s * dt_s;
+  const double max_step = rate_N_per_s * dt_s;
   const double n = step.norm();
   if (n <= max_step) return wanted;
   ++rate_limited_;
@@ -26,12 +28,20 @@ Vec3 ForceMapping::map(const Wrench& w_sensor, const Quat& R_base_sensor, double
     f *= params_.max_force_N / n;
     ++clamped_;
   }
-  last_ = limitRate(f, dt_s);
+  last_ = limitRate(f, dt_s, params_.max_force_rate_N_per_s);
   return last_;
 }
 
 Vec3 ForceMapping::fadeToZero(double dt_s) noexcept {
-  last_ = limitRate(Vec3::Zero(), dt_s);
+  last_ = limitRate(Vec3::Zero(), dt_s, params_.max_force_rate_N_per_s);
+  return last_;
+}
+
+Vec3 ForceMapping::fadeToZero(double dt_s, double min_rate_N_per_s) noexcept {
+  // No rate limit (0) stays unlimited; otherwise the faster of the two rates.
+  const double limit = params_.max_force_rate_N_per_s;
+  const double rate = limit <= 0.0 ? 0.0 : std::max(limit, min_rate_N_per_s);
+  last_ = limitRate(Vec3::Zero(), dt_s, rate);
   return last_;
 }
 

@@ -53,6 +53,10 @@ void MirroredArm::hold(int64_t now_ns) noexcept {
   publish();
 }
 
+void MirroredArm::setSpeedLimits(double max_hand_speed_m_per_s, double max_joint_speed_rad_per_s) {
+  inner_.setSpeedLimits(max_hand_speed_m_per_s, max_joint_speed_rad_per_s);
+}
+
 void MirroredArm::publish() noexcept {
   mailbox_.write(inner_.state());
 }

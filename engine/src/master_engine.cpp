@@ -5,6 +5,7 @@
 #include <future>
 #include <thread>
 
+#include "link_security.hpp"
 #include "master_video.hpp"
 #include "side_common.hpp"
 #include "tele/core/error.hpp"
@@ -59,7 +60,8 @@ struct MasterEngine::Impl {
         fmap(forceParams(profile, device.maxForceN())),
         aligner(period_ns, static_cast<int64_t>(profile.master.phase_margin_us * 1e3),
                 profile.master.phase_align),
-        link(profile.net.link_timeout_ms) {
+        link(profile.safety.link_timeout_ms),
+        security(profile, net::Role::kMaster) {
     if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, feed.shown_hand);
   }
 
@@ -100,14 +102,24 @@ struct MasterEngine::Impl {
 
     // Link down (nothing valid from the slave for the link timeout): drop the anchor, so that
     // commands resume only from the pose the slave reports once it is back.
-    const int64_t timeout_ns = msToNs(p.net.link_timeout_ms);
+    const int64_t timeout_ns = msToNs(p.safety.link_timeout_ms);
     if (anchored && now - link.lastNs() > timeout_ns) {
       anchored = false;
       anchor_version = slave_hand.version();
       bump(reanchors);
+      rtlog.warn("link down: nothing from the slave for {:.1f} ms; re-anchoring when it is back",
+                 nsToMs(now - link.lastNs()));
+    }
+    // The e-stop (asked for here, or reported engaged by the slave) sends nothing: the anchor
+    // goes too, so that once it is cleared the arm is not sent to where the stylus went.
+    const bool estop = estop_requested.load(std::memory_order_relaxed) ||
+                       estop_reported.load(std::memory_order_relaxed);
+    if (estop && anchored) {
+      anchored = false;
+      anchor_version = slave_hand.version();
     }
     // The mapping anchors to the hand pose the slave reports, so the arm never jumps.
-    if (!anchored && slave_hand.version() != anchor_version) {
+    if (!anchored && !estop && slave_hand.version() != anchor_version) {
       Pose hand;
       if (slave_hand.read(hand)) {
         mapping.reanchor(hand);
@@ -139,19 +151,63 @@ struct MasterEngine::Impl {
         bump(ft_delay_unrecorded);
       }
     }
-    if (fresh) have_sample = true;
-    // A sample older than the link timeout is no longer the robot's state: fade it out.
-    if (have_sample && now - newest.arrival_ns > timeout_ns) {
+    if (fresh) {
+      have_sample = true;
+      fading = false;
+    }
+    // A sample older than safety.ft_stale_ms is no longer the robot's state: fade it out, at
+    // the rate limit or faster, so that the force is zero within kFtFadeS.
+    const int64_t stale_ns = msToNs(p.safety.ft_stale_ms);
+    if (have_sample && now - newest.arrival_ns > stale_ns) {
       have_sample = false;
+      fading = true;
+      stale_at_ns = newest.arrival_ns + stale_ns;
+      fade_rate_N_per_s = fmap.last().norm() / kFtFadeS;
       bump(ft_stale_fades);
+      rtlog.warn("FT stream stale ({:.1f} ms since the newest sample): force fading out",
+                 nsToMs(now - newest.arrival_ns));
     }
 
-    // Keep re-mapping the newest sample so the rate limit ramps towards it.
+    // Keep re-mapping the newest sample so the rate limit ramps towards it (also in after a
+    // loss of the link: the force comes back at the rate limit).
     const double dt_s = static_cast<double>(period_ns) * 1e-9;
+    const uint64_t clamps = fmap.clampCount();
+    const uint64_t limited = fmap.rateLimitCount();
     const Vec3 f = have_sample ? fmap.map(newest.sample.w_sensor, newest.sample.R_base_sensor, dt_s)
-                               : fmap.fadeToZero(dt_s);
+                               : fmap.fadeToZero(dt_s, fade_rate_N_per_s);
     dev.writeForce(f, now);
     const int64_t t_written = nowNs();
+    // The fade's length, from the moment the sample went stale to the zero force written.
+    if (fading && f.isZero()) {
+      fading = false;
+      fade_ns.record(t_written - stale_at_ns);
+    }
+    // The safety limits on the force: the first tick of each run of clamps and of rate limits
+    // (a run ends after kLogQuietTicks without one) is logged; every tick is counted.
+    if (fmap.clampCount() != clamps) {
+      if (unclamped_ticks >= kLogQuietTicks) {
+        rtlog.warn("force clamped to {:.2f} N (master.max_force_N or the device)", f.norm());
+      }
+      unclamped_ticks = 0;
+    } else if (unclamped_ticks < kLogQuietTicks) {
+      ++unclamped_ticks;
+    }
+    if (fmap.rateLimitCount() != limited && have_sample) {
+      if (unlimited_ticks >= kLogQuietTicks) {
+        rtlog.info("force rate limited to {:.0f} N/s", p.master.max_force_rate_N_per_s);
+      }
+      unlimited_ticks = 0;
+    } else if (unlimited_ticks < kLogQuietTicks) {
+      ++unlimited_ticks;
+    }
+    // The largest tick-to-tick step outside fades shows the rate limit held.
+    if (have_sample) {
+      const double step = (f - f_prev).norm();
+      if (step > force_step_max_N.load(std::memory_order_relaxed)) {
+        force_step_max_N.store(step, std::memory_order_relaxed);
+      }
+    }
+    f_prev = f;
 
     // FT delay of every sample taken: sensing (slave clock, translated) to the moment the force
     // of it, or of a newer sample, was written. A sample that waited behind other work counts
@@ -261,6 +317,9 @@ struct MasterEngine::Impl {
     } else if (const auto* as = std::get_if<net::ArmStateMsg>(&m.payload)) {
       vr.armState(*as);
       feed.arm_state.write(*as);
+    } else if (const auto* ss = std::get_if<net::SafetyStateMsg>(&m.payload)) {
+      safety_state.write(*ss);
+      estop_reported.store(ss->estop_engaged, std::memory_order_relaxed);
     } else {
       bump(wrong_direction);
     }
@@ -270,7 +329,7 @@ struct MasterEngine::Impl {
   // silence of the link timeout starts a new stream (the slave restarted).
   void onFtSample(const net::FtSampleMsg& s, int64_t t_ns) {
     if (ft_have_first && s.sample_index <= ft_highest) {
-      if (t_ns - ft_last_accept_ns <= msToNs(p.net.link_timeout_ms)) {
+      if (t_ns - ft_last_accept_ns <= msToNs(p.safety.link_timeout_ms)) {
         bump(ft_out_of_order);
         return;
       }
@@ -297,6 +356,15 @@ struct MasterEngine::Impl {
     Pose target;
     if (feed.hand_target.read(target)) hb.X_base_hand = target;
     sendFromNet(hb);
+    // The e-stop request again, until the slave reports it applied (UDP may lose either).
+    const uint32_t id = estop_request_id.load(std::memory_order_acquire);
+    net::SafetyStateMsg ss;
+    const bool reported = safety_state.version() != 0 && safety_state.read(ss);
+    const bool wanted = estop_requested.load(std::memory_order_acquire);
+    if (id != 0 && (!reported || ss.last_estop_id != id || ss.estop_engaged != wanted)) {
+      sendFromNet(net::EStopMsg{wanted ? net::EStopAction::kEngage : net::EStopAction::kClear, id});
+      bump(estop_resends);
+    }
     arm(heartbeat_timer, p.net.heartbeat_ms, [this] { sendHeartbeat(); });
   }
 
@@ -338,6 +406,13 @@ struct MasterEngine::Impl {
   }
 
   // ---- state ---------------------------------------------------------------------------------
+
+  // A stale FT stream's force is zero within this long (s) of going stale, whatever the rate
+  // limit: 7 ms of fade leaves the tick that notices and the scheduler room within 10 ms.
+  static constexpr double kFtFadeS = 0.007;
+  // A run of force clamps (or rate limits) is logged once; it ends after this many ticks free of
+  // them.
+  static constexpr uint32_t kLogQuietTicks = 500;
 
   Profile p;
   HapticDevice& dev;
@@ -401,15 +476,34 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> ft_unsynced{0};
   std::atomic<uint64_t> ft_stale_fades{0};
   std::atomic<uint64_t> reanchors{0};
+  bool fading = false;             // a stale sample's force is fading out
+  int64_t stale_at_ns = 0;         // when the newest sample went stale
+  double fade_rate_N_per_s = 0.0;  // the fade's minimum rate (kFtFadeS from its start)
+  Histogram fade_ns;               // stale to zero force written
+  // Ticks since the force was last clamped, and rate-limited (saturating at kLogQuietTicks).
+  uint32_t unclamped_ticks = kLogQuietTicks;
+  uint32_t unlimited_ticks = kLogQuietTicks;
+  Vec3 f_prev = Vec3::Zero();                 // the force written at the previous tick
+  std::atomic<double> force_step_max_N{0.0};  // largest tick-to-tick step outside fades
   std::atomic<int64_t> newest_sensed_master_ns{0};
   HapticLive live;  // what the display reads of this loop, rewritten every tick
   std::array<std::atomic<double>, 3> force_N{};
   std::atomic<double> peak_force_N{0.0};
 
+  // The e-stop: requested by any thread (requestEStop), resent by the receive thread until the
+  // slave's safety state agrees.
+  std::atomic<bool> estop_requested{false};
+  std::atomic<uint32_t> estop_request_id{0};
+  std::atomic<uint64_t> estop_requests{0};
+  std::atomic<uint64_t> estop_resends{0};
+  std::atomic<bool> estop_reported{false};  // the slave's newest safety state: engaged
+  Mailbox<net::SafetyStateMsg> safety_state;
+
   // Receive-thread state.
   net::ClockSync sync;
   net::RejectCounters rejects;
   detail::LinkWatch link;
+  detail::LinkSecurity security;
   uint32_t net_seq = 0;
   uint32_t ping_id = 0;
   std::array<std::pair<uint32_t, int64_t>, 16> pings_in_flight{};
@@ -455,12 +549,14 @@ void MasterEngine::start() {
                           : net::resolvePeer(p.net.slave_host, p.net.slave_control_port, "slave");
   m.channel = std::make_unique<net::UdpChannel>(m.io, p.net.master_host, p.net.master_control_port,
                                                 "master control");
+  m.security.secure(*m.channel, detail::LinkSecurity::Channel::kControl, m.peer);
   if (m.video) {
     const net::PeerAddress video_peer =
         p.link.enabled ? net::resolvePeer(p.link.host, p.link.master_video_port, "link video")
                        : net::resolvePeer(p.net.slave_host, p.net.slave_video_port, "slave video");
     // Single mode: the video socket is polled by the one thread, with the control socket.
-    m.video->open(m.single ? m.io : m.video_io, video_peer);
+    m.video->open(m.single ? m.io : m.video_io, video_peer,
+                  m.security.session(detail::LinkSecurity::Channel::kVideo));
   }
   if (p.realtime.lock_memory) m.memory_locked = lockProcessMemory(p.realtime.enforce);
   if (p.realtime.cpu_dma_latency_us >= 0) {
@@ -554,6 +650,22 @@ uint32_t MasterEngine::sendCameraControl(net::CameraControlMsg control) {
   return m.channel->sendTo({buf.data(), n}, m.peer) ? control.control_id : 0;
 }
 
+uint32_t MasterEngine::requestEStop(bool engage) {
+  Impl& m = *impl_;
+  // The request stands from now: the haptic loop stops commanding at once, whatever the network.
+  m.estop_requested.store(engage, std::memory_order_release);
+  const uint32_t id = m.estop_request_id.fetch_add(1, std::memory_order_acq_rel) + 1;
+  m.estop_requests.fetch_add(1, std::memory_order_relaxed);
+  if (!m.started) return id;
+  std::array<uint8_t, net::kMaxDatagram> buf;
+  // Its own sequence space, as for camera controls; the heartbeat resends until applied.
+  const net::Header h{net::MsgType::kEStop, id, nowNs()};
+  const size_t n = net::encode(
+      h, net::EStopMsg{engage ? net::EStopAction::kEngage : net::EStopAction::kClear, id}, buf);
+  (void)m.channel->sendTo({buf.data(), n}, m.peer);
+  return id;
+}
+
 void MasterEngine::enableDisplay() {
   Impl& m = *impl_;
   if (m.started || m.t_start_ns != 0) throw Error("enableDisplay() must come before start()");
@@ -620,6 +732,14 @@ MasterStatus MasterEngine::status() {
   }
   s.sync = m.vr.status();
   s.commands_refused = m.commands_refused.load(std::memory_order_relaxed);
+  s.estop_requested = m.estop_requested.load();
+  net::SafetyStateMsg ss;
+  if (m.safety_state.version() != 0 && m.safety_state.read(ss)) {
+    s.safety_valid = true;
+    s.estop_engaged = ss.estop_engaged;
+    s.slave_safety_stops = ss.stops;
+    s.slave_last_stop = net::safetyStopName(ss.last_stop);
+  }
   return s;
 }
 
@@ -647,7 +767,17 @@ nlohmann::json MasterEngine::metrics() const {
       {"ft_stream_resets", m.ft_stream_resets.load()},
       {"ft_stale_fades", m.ft_stale_fades.load()},
       {"reanchors", m.reanchors.load()},
+      {"link_state", m.link.state(end)},
+      {"watchdog",
+       {{"ft_stale_fades", m.ft_stale_fades.load()},
+        {"fade_ms", histogramJson(m.fade_ns.snapshot(), 1e6)},
+        {"reanchors", m.reanchors.load()},
+        {"ft_stale_ms", m.p.safety.ft_stale_ms},
+        {"link_timeout_ms", m.p.safety.link_timeout_ms}}},
       {"commands_sent", m.commands_sent.load()},
+      {"auth_rejected", m.security.authRejected()},
+      {"replay_rejected", m.security.replayRejected()},
+      {"security", m.security.metrics()},
       {"command_send_failures", m.channel ? m.channel->sendFailures() : 0},
       {"force",
        {{"last_N", {f[0], f[1], f[2]}},
@@ -695,6 +825,22 @@ nlohmann::json MasterEngine::metrics() const {
                    {"last_control_id", cs.last_control_id},
                    {"frames_sent", cs.frames_sent}};
   }
+  net::SafetyStateMsg ss;
+  const bool have_ss = m.safety_state.version() != 0 && m.safety_state.read(ss);
+  j["safety"] = {
+      {"force_clamped", m.fmap.clampCount()},
+      {"force_rate_limited", m.fmap.rateLimitCount()},
+      {"force_step_max_N", m.force_step_max_N.load()},
+      {"max_force_N", m.p.master.max_force_N},
+      {"max_force_rate_N_per_s", m.p.master.max_force_rate_N_per_s},
+      {"estop_requested", m.estop_requested.load()},
+      {"estop_requests", m.estop_requests.load()},
+      {"estop_resends", m.estop_resends.load()},
+      {"estop_engaged", have_ss && ss.estop_engaged},
+      {"slave_reported", have_ss},
+      {"slave_stops", have_ss ? ss.stops : 0},
+      {"slave_refused", have_ss ? ss.refused : 0},
+      {"slave_last_stop", net::safetyStopName(have_ss ? ss.last_stop : net::SafetyStop::kNone)}};
   j["sync"] = m.vr.metrics(m.commands_refused.load(), m.gate_timeouts.load());
   j["sync"]["commands_gated"] = m.commands_gated.load();
   if (m.render) {

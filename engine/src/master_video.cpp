@@ -57,10 +57,12 @@ MasterVideo::MasterVideo(const Profile& p, const Mailbox<net::ClockEstimate>& cl
 
 MasterVideo::~MasterVideo() = default;
 
-void MasterVideo::open(asio::io_context& io, const net::PeerAddress& peer) {
+void MasterVideo::open(asio::io_context& io, const net::PeerAddress& peer,
+                       net::SecureSession* session) {
   peer_ = peer;
   channel_ = std::make_unique<net::UdpChannel>(io, p_.net.master_host, p_.net.master_video_port,
                                                "master video");
+  if (session) channel_->secure(*session, peer);
   channel_->startReceiving([this](std::span<const uint8_t> d, const net::PeerAddress& from,
                                   int64_t t) { onDatagram(d, from, t); });
   hello_timer_ = std::make_unique<asio::steady_timer>(io);

@@ -49,8 +49,9 @@ class MasterVideo {
   ~MasterVideo();
 
   // Binds the video socket on `io` and starts receiving and sending hellos to `peer` (the link's
-  // video port, or the slave's). Throws tele::NetworkError. Not real-time.
-  void open(asio::io_context& io, const net::PeerAddress& peer);
+  // video port, or the slave's), secured by `session` unless it is null. Throws
+  // tele::NetworkError. Not real-time.
+  void open(asio::io_context& io, const net::PeerAddress& peer, net::SecureSession* session);
   // Closes the socket (after the thread running `io` has stopped).
   void close();
   [[nodiscard]] uint16_t localPort() const;

@@ -23,10 +23,12 @@ SlaveCamera::SlaveCamera(const Profile& p, Camera& camera, const SideClock& cloc
   }
 }
 
-void SlaveCamera::open(asio::io_context& io, const net::PeerAddress& control_master) {
+void SlaveCamera::open(asio::io_context& io, const net::PeerAddress& control_master,
+                       net::SecureSession* session) {
   control_master_ = &control_master;
   channel_ = std::make_unique<net::UdpChannel>(io, p_.net.slave_host, p_.net.slave_video_port,
                                                "slave video");
+  if (session) channel_->secure(*session);
   camera_.open();
   camera_.setFollowHand(p_.video.follow_hand);
   publishState();
@@ -60,7 +62,7 @@ void SlaveCamera::onDatagram(std::span<const uint8_t> d, const net::PeerAddress&
     return;
   }
   if (!(from == master_)) {
-    if (master_.valid() && t_mono_ns - master_heard_ns_ <= msToNs(p_.net.link_timeout_ms)) {
+    if (master_.valid() && t_mono_ns - master_heard_ns_ <= msToNs(p_.safety.link_timeout_ms)) {
       bump(unexpected_peer_);
       return;
     }

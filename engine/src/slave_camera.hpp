@@ -38,8 +38,10 @@ class SlaveCamera {
 
   // Opens the camera and binds the video socket on `io` (the receive thread's). Video goes only
   // to a sender on the host of `control_master`, the control channel's pinned master (read on
-  // the thread running `io`, which must be the one that writes it). Throws.
-  void open(asio::io_context& io, const net::PeerAddress& control_master);
+  // the thread running `io`, which must be the one that writes it). The channel is secured by
+  // `session` unless it is null. Throws.
+  void open(asio::io_context& io, const net::PeerAddress& control_master,
+            net::SecureSession* session);
   void close();
   [[nodiscard]] uint16_t localPort() const;
 

@@ -5,13 +5,16 @@
 #include <future>
 #include <thread>
 
+#include "link_security.hpp"
 #include "side_common.hpp"
 #include "slave_camera.hpp"
 #include "tele/core/error.hpp"
+#include "tele/core/histogram.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/drivers/motion_planner.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/threads/mailbox.hpp"
+#include "tele/threads/rt_log.hpp"
 #include "tele/threads/spsc_ring.hpp"
 
 namespace tele {
@@ -43,6 +46,28 @@ struct MotionTrack {
 
 // The arm came to rest this close to its target: arrived; farther: stopped short.
 constexpr double kArrivedTolerance_m = 1e-3;
+// A measured hand this far outside the workspace box is held (commands outside are refused
+// exactly at the box).
+constexpr double kWorkspaceTolerance_m = 1e-3;
+// While contact-stopped, a command moving the hand into the contact by more than this (along
+// the contact force) is refused.
+constexpr double kContactTolerance_m = 0.05e-3;
+// A contact stop ends once the force has eased below this share of safety.contact_stop_N.
+constexpr double kContactRelease = 0.8;
+
+Vec3 toVec3(const std::array<double, 3>& a) {
+  return Vec3(a[0], a[1], a[2]);
+}
+
+bool insideBox(const Vec3& p, const Vec3& lo, const Vec3& hi, double tolerance_m) {
+  return (p.array() >= lo.array() - tolerance_m).all() &&
+         (p.array() <= hi.array() + tolerance_m).all();
+}
+
+// Stores v into a peak that only the calling thread writes. Real-time safe.
+void raisePeak(std::atomic<double>& peak, double v) noexcept {
+  if (v > peak.load(std::memory_order_relaxed)) peak.store(v, std::memory_order_relaxed);
+}
 
 }  // namespace
 
@@ -59,12 +84,15 @@ struct SlaveEngine::Impl {
         arm_state_divider(std::max<uint64_t>(
             1, static_cast<uint64_t>(
                    std::llround(profile.slave.control_rate_hz / profile.sync.arm_state_hz)))),
-        link(profile.net.link_timeout_ms) {
+        link(profile.safety.link_timeout_ms),
+        security(profile, net::Role::kSlave) {
     if (f.rateHz() <= 0.0 || f.rateHz() > profile.slave.control_rate_hz) {
       throw ConfigError("force-torque sensor rate " + std::to_string(f.rateHz()) +
                         " Hz must be positive and at most slave.control_rate_hz");
     }
     if (cam && p.video.enabled) camera = std::make_unique<detail::SlaveCamera>(p, *cam, clock);
+    // The arm plans no motion faster than the limits; controlTick checks what it measures.
+    arm.setSpeedLimits(p.safety.max_hand_speed_m_per_s, p.safety.max_joint_speed_rad_per_s);
   }
 
   // Single-thread mode: receive, control and camera in one tick, in that order. Only the control
@@ -93,6 +121,10 @@ struct SlaveEngine::Impl {
   int64_t controlTick(const TickInfo& t) noexcept {
     const int64_t now = clock.now();
     arm.update(now);
+    // The safety checks come first: a stop is reported below as the motion's end.
+    watchdogCheck(now);
+    estopCheck(now);
+    measuredCheck(now);
     if (track.moving && !arm.state().moving) {
       const bool arrived =
           (arm.state().X_base_hand.p - track.target.p).norm() <= kArrivedTolerance_m;
@@ -100,10 +132,24 @@ struct SlaveEngine::Impl {
       track.moving = false;
     }
 
-    // Only the newest command matters; older ones in the ring are superseded.
+    // Only the newest command matters; older ones in the ring are superseded. Engaged, the
+    // e-stop refuses them all; held by the watchdog, or older than the link timeout (queued
+    // behind a stall), they are stale and dropped.
     CommandArrival c;
     bool got = false;
     while (cmd_ring.tryPop(c)) {
+      if (estop_held) {
+        bump(estop_refused);
+        bump(safety_refused);
+        if ((c.cmd.flags & net::kCommandReportResult) != 0) {
+          sendOutcome(net::MotionEvent::kRefused, c, now);
+        }
+        continue;
+      }
+      if (watchdog_stopped || now - c.received_ns > link_timeout_ns) {
+        bump(commands_stale);
+        continue;
+      }
       if (got) bump(commands_superseded);
       got = true;
       newest_cmd = c;
@@ -118,13 +164,163 @@ struct SlaveEngine::Impl {
     return 0;
   }
 
+  // ---- safety (docs/safety.md) ----------------------------------------------------------------
+
+  // Holds the arm for `why`, counted and reported to the master. Real-time safe.
+  void safetyStop(net::SafetyStop why, int64_t now) noexcept {
+    arm.hold(now);
+    last_stop.store(static_cast<uint8_t>(why), std::memory_order_relaxed);
+    bump(safety_stops);
+    sendSafetyState();
+  }
+
+  // The watchdog: nothing valid from the master (command, heartbeat, anything) for
+  // safety.link_timeout_ms holds the arm; the first valid datagram after lets commands through
+  // again. Real-time safe.
+  void watchdogCheck(int64_t now) noexcept {
+    const int64_t last = link.lastNs();
+    const bool down = last != 0 && now - last > link_timeout_ns;
+    if (down && !watchdog_stopped) {
+      watchdog_stopped = true;
+      watchdog_delay_ns.record(now - last);
+      bump(watchdog_stops);
+      safetyStop(net::SafetyStop::kWatchdog, now);
+      held_p = arm.state().X_base_hand.p;
+      rtlog.warn("watchdog: nothing valid from the master for {:.1f} ms: arm held",
+                 nsToMs(now - last));
+    } else if (!down && watchdog_stopped) {
+      watchdog_stopped = false;
+      resume_pending = true;
+      bump(watchdog_resumes);
+      rtlog.info("watchdog: the master is back: commands resume");
+    }
+  }
+
+  // The e-stop the receive thread latched: held at once (also when engaged and cleared between
+  // two ticks), every command refused until it is cleared. Real-time safe.
+  void estopCheck(int64_t now) noexcept {
+    const uint64_t engages = estop_engage_seq.load(std::memory_order_acquire);
+    const bool engaged = estop_engaged.load(std::memory_order_acquire);
+    if (engages != estop_engages_seen) {
+      estop_engages_seen = engages;
+      safetyStop(net::SafetyStop::kEStop, now);
+      rtlog.warn("e-stop engaged: arm held, commands refused until cleared");
+    }
+    if (estop_held && !engaged) rtlog.info("e-stop cleared: commands obeyed again");
+    estop_held = engaged;
+  }
+
+  // The arm's measured state against the limits: hand and joint speed by finite differences
+  // over the tick, the hand inside the workspace box. Real-time safe.
+  void measuredCheck(int64_t now) noexcept {
+    const ArmState& st = arm.state();
+    if (prev_ns != 0 && now > prev_ns) {
+      const double dt_s = nsToS(now - prev_ns);
+      const double hand_m_per_s = (st.X_base_hand.p - prev_p).norm() / dt_s;
+      const double joint_rad_per_s = (st.q - prev_q).cwiseAbs().maxCoeff() / dt_s;
+      raisePeak(peak_hand_speed, hand_m_per_s);
+      raisePeak(peak_joint_speed, joint_rad_per_s);
+      if (hand_m_per_s > p.safety.max_hand_speed_m_per_s) {
+        bump(hand_speed_stops);
+        safetyStop(net::SafetyStop::kHandSpeed, now);
+        rtlog.warn("hand speed {:.4f} m/s over the limit {:.4f} m/s: arm held", hand_m_per_s,
+                   p.safety.max_hand_speed_m_per_s);
+      } else if (joint_rad_per_s > p.safety.max_joint_speed_rad_per_s) {
+        bump(joint_speed_stops);
+        safetyStop(net::SafetyStop::kJointSpeed, now);
+        rtlog.warn("joint speed {:.4f} rad/s over the limit {:.4f} rad/s: arm held",
+                   joint_rad_per_s, p.safety.max_joint_speed_rad_per_s);
+      }
+    }
+    // Outside the box (a replan overshooting, a drifting arm): held once per excursion.
+    const bool inside = insideBox(st.X_base_hand.p, ws_min, ws_max, kWorkspaceTolerance_m);
+    if (!inside && !outside_held) {
+      bump(workspace_stops);
+      safetyStop(net::SafetyStop::kWorkspace, now);
+      const Vec3& h = st.X_base_hand.p;
+      rtlog.warn("hand at ({:.3f}, {:.3f}, {:.3f}) m outside the workspace: arm held", h.x(), h.y(),
+                 h.z());
+    }
+    outside_held = !inside;
+    prev_ns = now;
+    prev_p = arm.state().X_base_hand.p;
+    prev_q = arm.state().q;
+  }
+
+  // The tared contact force against safety.contact_stop_N: above it the arm is held, and while
+  // it stays above the release level commands pressing further in are refused. Real-time safe.
+  void contactCheck(const Vec3& f_base_N, int64_t now) noexcept {
+    const double f = f_base_N.norm();
+    raisePeak(peak_force_N, f);
+    if (!contact_stopped && f > p.safety.contact_stop_N) {
+      contact_stopped = true;
+      bump(contact_stops);
+      safetyStop(net::SafetyStop::kContact, now);
+      rtlog.warn("contact force {:.1f} N over the limit {:.1f} N: arm held", f,
+                 p.safety.contact_stop_N);
+    } else if (contact_stopped && f < kContactRelease * p.safety.contact_stop_N) {
+      contact_stopped = false;
+      rtlog.info("contact force eased to {:.1f} N: commands obeyed again", f);
+    }
+    if (contact_stopped && f > 0.0) contact_dir = f_base_N / f;
+  }
+
+  // Why the slave refuses a command for safety before the arm sees it, or nullptr: the target
+  // outside the workspace box, or pressing further into a contact that stopped the arm.
+  // Real-time safe.
+  std::atomic<uint64_t>* safetyRefusal(const Pose& target) noexcept {
+    if (!insideBox(target.p, ws_min, ws_max, 0.0)) return &workspace_refused;
+    if (contact_stopped &&
+        (target.p - arm.state().X_base_hand.p).dot(contact_dir) < -kContactTolerance_m) {
+      return &contact_refused;
+    }
+    return nullptr;
+  }
+
+  // The slave's safety state, from either thread (each with its own sequence). Real-time safe.
+  [[nodiscard]] net::SafetyStateMsg safetyState() const noexcept {
+    net::SafetyStateMsg m;
+    m.estop_engaged = estop_engaged.load(std::memory_order_acquire);
+    m.last_stop = static_cast<net::SafetyStop>(last_stop.load(std::memory_order_relaxed));
+    m.last_estop_id = last_estop_id.load(std::memory_order_relaxed);
+    m.stops = static_cast<uint32_t>(safety_stops.load(std::memory_order_relaxed));
+    m.refused = static_cast<uint32_t>(safety_refused.load(std::memory_order_relaxed));
+    return m;
+  }
+
+  // From the control thread. Real-time safe.
+  void sendSafetyState() noexcept { sendToMaster(safetyState(), safety_states_sent); }
+
   // Real-time safe.
   void applyCommand(const CommandArrival& c, int64_t now) noexcept {
     const Pose before = arm.state().X_base_hand;
+    const bool wants_report = (c.cmd.flags & net::kCommandReportResult) != 0;
+    // The safety limits first: a refused target never reaches the arm. The first refusal of a
+    // run of them is logged.
+    if (std::atomic<uint64_t>* refused = safetyRefusal(c.cmd.X_base_hand)) {
+      bump(*refused);
+      bump(safety_refused);
+      if (!refusing) {
+        const Vec3& q = c.cmd.X_base_hand.p;
+        rtlog.warn(refused == &workspace_refused
+                       ? "command to ({:.3f}, {:.3f}, {:.3f}) m outside the workspace: refused"
+                       : "command to ({:.3f}, {:.3f}, {:.3f}) m presses into the contact: refused",
+                   q.x(), q.y(), q.z());
+      }
+      refusing = true;
+      refuseCommand(c, now, wants_report);
+      return;
+    }
+    refusing = false;
     if (arm.state().moving) bump(commands_while_moving);
     const CommandResult result = arm.commandHandPose(c.cmd.X_base_hand, now);
     last_applied_seq.store(c.seq, std::memory_order_relaxed);
-    const bool wants_report = (c.cmd.flags & net::kCommandReportResult) != 0;
+    // The first command after the watchdog let go: how far it asks the arm from where it was
+    // held (the master re-anchors, so this stays small: no jump).
+    if (resume_pending) {
+      resume_pending = false;
+      resume_offset_um.record(std::llround((c.cmd.X_base_hand.p - held_p).norm() * 1e6));
+    }
     switch (result) {
       case CommandResult::kAccepted: bump(commands_applied); break;
       case CommandResult::kUnchanged:
@@ -134,14 +330,7 @@ struct SlaveEngine::Impl {
       case CommandResult::kUnreachable:
       case CommandResult::kInvalid:
         bump(result == CommandResult::kUnreachable ? commands_unreachable : commands_invalid);
-        // Reported when asked, and once per refused target while streaming, so that the master's
-        // display learns the arm did not go there.
-        if (wants_report || !have_refused ||
-            !MotionPlanner::sameTarget(c.cmd.X_base_hand, last_refused)) {
-          sendOutcome(net::MotionEvent::kRefused, c, now);
-        }
-        have_refused = true;
-        last_refused = c.cmd.X_base_hand;
+        refuseCommand(c, now, wants_report);
         return;
     }
     const ArmState& st = arm.state();
@@ -160,6 +349,17 @@ struct SlaveEngine::Impl {
     track.L_mm = (c.cmd.X_base_hand.p - before.p).norm() * 1e3;
     track.cmd = c;
     if (starts) sendMotionReport(net::MotionEvent::kStarted, now);
+  }
+
+  // A refused target is reported when asked, and once per refused target while streaming, so
+  // that the master's display learns the arm did not go there. Real-time safe.
+  void refuseCommand(const CommandArrival& c, int64_t now, bool wants_report) noexcept {
+    if (wants_report || !have_refused ||
+        !MotionPlanner::sameTarget(c.cmd.X_base_hand, last_refused)) {
+      sendOutcome(net::MotionEvent::kRefused, c, now);
+    }
+    have_refused = true;
+    last_refused = c.cmd.X_base_hand;
   }
 
   // Real-time safe.
@@ -238,6 +438,7 @@ struct SlaveEngine::Impl {
     for (int i = 0; i < 3; ++i) {
       last_force_N[static_cast<size_t>(i)].store(s.w_sensor.force_N[i], std::memory_order_relaxed);
     }
+    contactCheck(s.R_base_sensor * s.w_sensor.force_N, clock.now());
 
     // Sent the moment it is sensed, to whoever the master is.
     net::PeerAddress to;
@@ -267,7 +468,8 @@ struct SlaveEngine::Impl {
     const auto* ping = std::get_if<net::ClockPingMsg>(&m.payload);
     const auto* hb = std::get_if<net::HeartbeatMsg>(&m.payload);
     const auto* cc = std::get_if<net::CameraControlMsg>(&m.payload);
-    if (!c && !ping && !cc && !(hb && hb->role == net::Role::kMaster)) {
+    const auto* es = std::get_if<net::EStopMsg>(&m.payload);
+    if (!c && !ping && !cc && !es && !(hb && hb->role == net::Role::kMaster)) {
       bump(wrong_direction);
       return;
     }
@@ -296,7 +498,32 @@ struct SlaveEngine::Impl {
       } else {
         bump(camera_controls_without_camera);
       }
+    } else if (es) {
+      onEStop(*es, m.header.sender_ns);
     }
+  }
+
+  // Latches or clears the e-stop (the control thread holds the arm) and answers at once. A clear
+  // older than this master's newest engage is stale (reordered or delayed) and ignored.
+  void onEStop(const net::EStopMsg& es, int64_t sender_ns) {
+    if (es.action == net::EStopAction::kEngage) {
+      if (!estop_engaged.load(std::memory_order_relaxed)) {
+        estop_engaged.store(true, std::memory_order_release);
+        estop_engage_seq.store(estop_engage_seq.load(std::memory_order_relaxed) + 1,
+                               std::memory_order_release);
+        bump(estop_engagements);
+      }
+      if (!have_engage || sender_ns > last_engage_sender_ns) last_engage_sender_ns = sender_ns;
+      have_engage = true;
+    } else if (have_engage && sender_ns < last_engage_sender_ns) {
+      bump(estop_stale_clears);
+      return;
+    } else if (estop_engaged.load(std::memory_order_relaxed)) {
+      estop_engaged.store(false, std::memory_order_release);
+      bump(estop_clears);
+    }
+    last_estop_id.store(es.request_id, std::memory_order_relaxed);
+    sendFromNet(safetyState(), clock.now());
   }
 
   // The master is the first sender; another takes over only after the current one has been
@@ -304,10 +531,11 @@ struct SlaveEngine::Impl {
   // the FT stream. A take-over starts a new session: command ordering restarts with it.
   bool acceptSender(const net::PeerAddress& from, int64_t t) {
     if (!(from == master)) {
-      if (master.valid() && t - link.lastNs() <= msToNs(p.net.link_timeout_ms)) return false;
+      if (master.valid() && t - link.lastNs() <= link_timeout_ns) return false;
       master = from;
       peer.write(from);
       have_cmd = false;
+      have_engage = false;  // a new master may clear the e-stop it finds engaged
       bump(master_changes);
     }
     link.heard(t);
@@ -318,6 +546,8 @@ struct SlaveEngine::Impl {
     Pose h;
     if (master.valid() && hand.read(h)) {
       sendFromNet(net::HeartbeatMsg{net::Role::kSlave, last_applied_seq.load(), h}, clock.now());
+      // The safety state too, so that a lost answer to an e-stop request is made good.
+      sendFromNet(safetyState(), clock.now());
       // The camera's state rides along, so the master sees what its controls did.
       if (camera) sendFromNet(camera->state(), clock.now());
     }
@@ -360,6 +590,13 @@ struct SlaveEngine::Impl {
   int64_t t_start_ns = 0;
   int64_t t_stop_ns = 0;
 
+  // Safety limits (from [safety]) and the control thread's log.
+  int64_t link_timeout_ns = msToNs(p.safety.link_timeout_ms);
+  Vec3 ws_min = toVec3(p.safety.workspace_min_m);
+  Vec3 ws_max = toVec3(p.safety.workspace_max_m);
+  RtLog rtlog;
+  RtLogDrain drain;
+
   // Hand-offs.
   SpscRing<CommandArrival> cmd_ring{256};
   Mailbox<net::PeerAddress> peer;
@@ -389,10 +626,54 @@ struct SlaveEngine::Impl {
   std::atomic<uint64_t> ft_samples_sent{0};
   std::atomic<uint64_t> ft_unsent_no_peer{0};
   std::array<std::atomic<double>, 3> last_force_N{};
+  std::atomic<uint64_t> commands_stale{0};
+
+  // Control-thread safety state.
+  bool watchdog_stopped = false;
+  bool resume_pending = false;  // the watchdog let go; the next command's offset is recorded
+  Vec3 held_p = Vec3::Zero();   // where the watchdog held the hand
+  bool estop_held = false;
+  uint64_t estop_engages_seen = 0;
+  bool contact_stopped = false;
+  Vec3 contact_dir = Vec3::UnitZ();  // of the contact force (base frame) while stopped
+  bool outside_held = false;
+  bool refusing = false;  // the previous command was refused for safety
+  int64_t prev_ns = 0;
+  Vec3 prev_p = Vec3::Zero();
+  JointVector prev_q = JointVector::Zero();
+  Histogram watchdog_delay_ns;  // last valid datagram to the watchdog's stop
+  Histogram resume_offset_um;   // first command after a resume from where the arm was held
+  std::atomic<uint64_t> watchdog_stops{0};
+  std::atomic<uint64_t> watchdog_resumes{0};
+  std::atomic<uint64_t> workspace_refused{0};
+  std::atomic<uint64_t> workspace_stops{0};
+  std::atomic<uint64_t> hand_speed_stops{0};
+  std::atomic<uint64_t> joint_speed_stops{0};
+  std::atomic<uint64_t> contact_stops{0};
+  std::atomic<uint64_t> contact_refused{0};
+  std::atomic<uint64_t> estop_refused{0};
+  std::atomic<uint64_t> safety_states_sent{0};
+  std::atomic<uint64_t> safety_stops{0};    // every reason (wire: SafetyStateMsg::stops)
+  std::atomic<uint64_t> safety_refused{0};  // every reason (wire: SafetyStateMsg::refused)
+  std::atomic<uint8_t> last_stop{0};        // net::SafetyStop
+  std::atomic<double> peak_hand_speed{0.0};
+  std::atomic<double> peak_joint_speed{0.0};
+  std::atomic<double> peak_force_N{0.0};
+
+  // The e-stop latch: written by the receive thread, acted on by the control thread.
+  std::atomic<bool> estop_engaged{false};
+  std::atomic<uint64_t> estop_engage_seq{0};  // engagements, for the control thread to see each
+  std::atomic<uint32_t> last_estop_id{0};
+  std::atomic<uint64_t> estop_engagements{0};
+  std::atomic<uint64_t> estop_clears{0};
+  std::atomic<uint64_t> estop_stale_clears{0};
+  bool have_engage = false;
+  int64_t last_engage_sender_ns = 0;
 
   // Receive-thread state.
   net::RejectCounters rejects;
   detail::LinkWatch link;
+  detail::LinkSecurity security;
   net::PeerAddress master;
   uint32_t net_seq = 0;
   bool have_cmd = false;
@@ -423,6 +704,7 @@ void SlaveEngine::start() {
   s.cpus = effectiveCpus(p, "slave");
   s.channel = std::make_unique<net::UdpChannel>(s.io, p.net.slave_host, p.net.slave_control_port,
                                                 "slave control");
+  s.security.secure(*s.channel, detail::LinkSecurity::Channel::kControl);
   if (p.realtime.lock_memory) s.memory_locked = lockProcessMemory(p.realtime.enforce);
   if (p.realtime.cpu_dma_latency_us >= 0) {
     s.cpu_latency =
@@ -436,7 +718,9 @@ void SlaveEngine::start() {
     throw;
   }
   try {
-    if (s.camera) s.camera->open(s.io, s.master);
+    if (s.camera) {
+      s.camera->open(s.io, s.master, s.security.session(detail::LinkSecurity::Channel::kVideo));
+    }
   } catch (...) {
     s.fts.close();
     s.arm.close();
@@ -466,6 +750,8 @@ void SlaveEngine::start() {
                          s.cpus),
         s.period_ns,
         [&s](const TickInfo& t) { return s.single ? s.singleTick(t) : s.controlTick(t); });
+    s.drain.add(s.rtlog);
+    s.drain.start();
     s.control->start();
     if (s.camera && !s.single) {
       // Rendering and encoding may allocate (libjpeg-turbo): not a real-time section.
@@ -480,6 +766,7 @@ void SlaveEngine::start() {
     }
   } catch (...) {
     if (s.control) s.control->stop();
+    s.drain.stop();
     fail();
     throw;
   }
@@ -493,6 +780,7 @@ void SlaveEngine::stop() {
   if (!s.started) return;
   if (s.camera_thread) s.camera_thread->stop();
   s.control->stop();
+  s.drain.stop();
   s.arm.hold(s.clock.now());
   s.io.stop();
   if (s.net_thread.joinable()) s.net_thread.join();
@@ -525,6 +813,15 @@ SlaveStatus SlaveEngine::status() const {
   st.moving = s.moving.load();
   st.rejected = s.rejects.total() + s.wrong_direction.load() + s.unexpected_peer.load() +
                 s.commands_out_of_order.load();
+  st.auth_rejected = s.security.authRejected();
+  st.replay_rejected = s.security.replayRejected();
+  Pose hand;
+  if (s.hand.read(hand)) st.X_base_hand = hand;
+  st.watchdog_stops = s.watchdog_stops.load();
+  st.watchdog_resumes = s.watchdog_resumes.load();
+  st.estop_engaged = s.estop_engaged.load();
+  st.safety_stops = s.safety_stops.load();
+  st.last_stop = net::safetyStopName(static_cast<net::SafetyStop>(s.last_stop.load()));
   return st;
 }
 
@@ -544,6 +841,9 @@ nlohmann::json SlaveEngine::metrics() const {
       {"profile_source", s.p.profile.source},
       {"duration_s", s.t_start_ns ? nsToS(end - s.t_start_ns) : 0.0},
       {"commands_received", s.commands_received.load()},
+      {"auth_rejected", s.security.authRejected()},
+      {"replay_rejected", s.security.replayRejected()},
+      {"security", s.security.metrics()},
       {"commands_applied", s.commands_applied.load()},
       {"commands_unchanged", s.commands_unchanged.load()},
       {"commands_superseded", s.commands_superseded.load()},
@@ -572,6 +872,41 @@ nlohmann::json SlaveEngine::metrics() const {
         {"cpus", detail::cpuListText(s.cpus)}}},
       {"camera_controls_without_camera", s.camera_controls_without_camera.load()},
       {"cpu_percent", s.cpu.percent()},
+      {"link_state", s.link.state(s.clock.now())},
+      {"watchdog_stops", s.watchdog_stops.load()},
+      {"watchdog",
+       {{"stops", s.watchdog_stops.load()},
+        {"resumes", s.watchdog_resumes.load()},
+        {"stop_delay_ms", histogramJson(s.watchdog_delay_ns.snapshot(), 1e6)},
+        {"commands_stale", s.commands_stale.load()},
+        {"resume_offset_mm", histogramJson(s.resume_offset_um.snapshot(), 1e3)},
+        {"link_timeout_ms", s.p.safety.link_timeout_ms}}},
+      {"safety",
+       {{"workspace_refused", s.workspace_refused.load()},
+        {"workspace_stops", s.workspace_stops.load()},
+        {"hand_speed_stops", s.hand_speed_stops.load()},
+        {"joint_speed_stops", s.joint_speed_stops.load()},
+        {"contact_stops", s.contact_stops.load()},
+        {"contact_refused", s.contact_refused.load()},
+        {"estop_engaged", s.estop_engaged.load()},
+        {"estop_engagements", s.estop_engagements.load()},
+        {"estop_clears", s.estop_clears.load()},
+        {"estop_stale_clears", s.estop_stale_clears.load()},
+        {"estop_refused", s.estop_refused.load()},
+        {"stops", s.safety_stops.load()},
+        {"refused", s.safety_refused.load()},
+        {"last_stop", net::safetyStopName(static_cast<net::SafetyStop>(s.last_stop.load()))},
+        {"peak_hand_speed_m_per_s", s.peak_hand_speed.load()},
+        {"peak_joint_speed_rad_per_s", s.peak_joint_speed.load()},
+        {"peak_force_N", s.peak_force_N.load()},
+        {"safety_states_sent", s.safety_states_sent.load()},
+        {"limits",
+         {{"workspace_min_m", s.p.safety.workspace_min_m},
+          {"workspace_max_m", s.p.safety.workspace_max_m},
+          {"max_hand_speed_m_per_s", s.p.safety.max_hand_speed_m_per_s},
+          {"max_joint_speed_rad_per_s", s.p.safety.max_joint_speed_rad_per_s},
+          {"contact_stop_N", s.p.safety.contact_stop_N}}}}},
+      {"rt_log_dropped", s.rtlog.dropped()},
   };
   if (s.camera) {
     j["video"] = s.camera->metrics();

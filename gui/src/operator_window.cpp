@@ -145,6 +145,9 @@ struct OperatorWindow::Impl {
   uint64_t frames = 0;
   uint64_t video_frames_shown = 0;
   uint64_t camera_clicks = 0;
+  bool estop_wanted = false;  // what this window last asked of the e-stop
+  uint64_t estop_engage_requests = 0;
+  uint64_t estop_clear_requests = 0;
   std::map<std::string, Rect> button_rects;  // where each camera button was drawn last
   Histogram frame_interval_ns;
   Histogram draw_ns;
@@ -168,6 +171,10 @@ struct OperatorWindow::Impl {
   void drawVideo(const WindowLayout& l);
   void drawPanels(const WindowLayout& l);
   void cameraButton(const char* label, net::CameraControlMsg c, const ImVec2& size);
+  // Keeps where the last item (a button) was drawn under `label`, for synthetic input.
+  void recordRect(const char* label);
+  // The E-STOP and Clear buttons, E and shift+E, and the e-stop's state as the slave reports it.
+  void estopControls();
 };
 
 void OperatorWindow::Impl::open() {
@@ -335,10 +342,57 @@ void OperatorWindow::Impl::cameraButton(const char* label, net::CameraControlMsg
     ++camera_clicks;
     (void)engine.sendCameraControl(c);
   }
+  recordRect(label);
+}
+
+void OperatorWindow::Impl::recordRect(const char* label) {
   const ImVec2 lo = ImGui::GetItemRectMin();
   const ImVec2 hi = ImGui::GetItemRectMax();
   button_rects[label] = Rect{static_cast<int>(lo.x), static_cast<int>(lo.y),
                              static_cast<int>(hi.x - lo.x), static_cast<int>(hi.y - lo.y)};
+}
+
+void OperatorWindow::Impl::estopControls() {
+  // A red E-STOP button where the eye lands first, and the clear beside it.
+  ImGui::PushStyleColor(ImGuiCol_Button, ImVec4(0.75f, 0.05f, 0.05f, 1.0f));
+  ImGui::PushStyleColor(ImGuiCol_ButtonHovered, ImVec4(0.9f, 0.1f, 0.1f, 1.0f));
+  ImGui::PushStyleColor(ImGuiCol_ButtonActive, ImVec4(1.0f, 0.25f, 0.2f, 1.0f));
+  bool engage = ImGui::Button("E-STOP", ImVec2(150.0f, 36.0f));
+  ImGui::PopStyleColor(3);
+  recordRect("E-STOP");
+  ImGui::SameLine();
+  bool clear = ImGui::Button("Clear e-stop", ImVec2(130.0f, 36.0f));
+  recordRect("Clear e-stop");
+  // The keys: E engages, shift+E clears (Dear ImGui 1.86: GLFW key codes).
+  const ImGuiIO& io = ImGui::GetIO();
+  if (!io.WantCaptureKeyboard && ImGui::IsKeyPressed(GLFW_KEY_E, false)) {
+    (io.KeyShift ? clear : engage) = true;
+  }
+  if (engage) {
+    estop_wanted = true;
+    ++estop_engage_requests;
+    (void)engine.requestEStop(true);
+  } else if (clear) {
+    estop_wanted = false;
+    ++estop_clear_requests;
+    (void)engine.requestEStop(false);
+  }
+  // The slave's word once it has spoken; until then what was asked.
+  ImGui::SameLine();
+  const bool engaged = have_status && status.safety_valid && status.estop_engaged;
+  if (engaged) {
+    ImGui::TextColored(stateColour(false),
+                       estop_wanted ? "E-STOP ENGAGED" : "E-STOP ENGAGED (clearing)");
+  } else if (estop_wanted) {
+    ImGui::TextColored(ImVec4(0.95f, 0.7f, 0.2f, 1.0f), "E-STOP requested");
+  } else {
+    ImGui::TextColored(stateColour(true), "e-stop clear");
+  }
+  if (have_status && status.safety_valid && status.slave_last_stop != "none") {
+    ImGui::SameLine();
+    ImGui::Text("| last stop: %s (%llu)", status.slave_last_stop.c_str(),
+                static_cast<unsigned long long>(status.slave_safety_stops));
+  }
 }
 
 void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
@@ -441,6 +495,7 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
 
   place(l.status);
   ImGui::Begin("Status", nullptr, kPanel);
+  estopControls();
   if (have_status) {
     const VrSyncStatus& s = status.sync;
     ImGui::Text("sync %s", s.mode);
@@ -467,7 +522,7 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
     ImGui::TextUnformatted("waiting for the engine's status...");
   }
   const float pw = static_cast<float>(l.status.w) - 24.0f;
-  const float ph = std::max(40.0f, (static_cast<float>(l.status.h) - 150.0f) / 2.0f);
+  const float ph = std::max(40.0f, (static_cast<float>(l.status.h) - 195.0f) / 2.0f);
   char label[96];
   std::snprintf(
       label, sizeof label, "FT delay (ms), last 10 s: now %.2f",
@@ -682,6 +737,8 @@ nlohmann::json OperatorWindow::metrics() const {
       {"video_frames_shown", m.video_frames_shown},
       {"video_to_screen_ms", histogramJson(m.video_to_screen_ns.snapshot(), 1e6)},
       {"camera_clicks", m.camera_clicks},
+      {"estop_engage_requests", m.estop_engage_requests},
+      {"estop_clear_requests", m.estop_clear_requests},
       {"width", m.options.width},
       {"height", m.options.height},
       {"renderer", m.renderer},

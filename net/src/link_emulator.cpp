@@ -127,8 +127,10 @@ void LinkRelay::learnMaster(Channel& ch, std::span<const uint8_t> d, const PeerA
                             int64_t t_ns) {
   // Only tele datagrams teach the route back, and a new sender takes it over only once the
   // current master has gone quiet (it restarted): foreign traffic cannot divert the replies.
-  const bool tele = d.size() >= 5 && d[0] == 'T' && d[1] == 'E' && d[2] == 'L' && d[3] == 'E' &&
-                    d[4] == kProtocolVersion;
+  // Plain (TELE, version 1) or secure (TELS, secure_session.hpp): the relay cannot tell
+  // authentic from forged secure datagrams; the slave's session does.
+  const bool tele = d.size() >= 5 && d[0] == 'T' && d[1] == 'E' && d[2] == 'L' &&
+                    ((d[3] == 'E' && d[4] == kProtocolVersion) || d[3] == 'S');
   if (!tele) return;
   if (from == ch.master) {
     ch.master_heard_ns = t_ns;

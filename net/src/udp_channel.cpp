@@ -5,6 +5,8 @@
 
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
+#include "tele/net/secure_session.hpp"
+#include "tele/net/wire.hpp"
 
 namespace tele::net {
 
@@ -60,7 +62,7 @@ PeerAddress resolvePeer(const std::string& host, uint16_t port, const std::strin
 
 UdpChannel::UdpChannel(asio::io_context& io, const std::string& host, uint16_t port,
                        std::string what)
-    : what_(std::move(what)), socket_(io) {
+    : what_(std::move(what)), socket_(io), hello_timer_(io) {
   const PeerAddress local = resolvePeer(host, port, what_);
   const auto ep = local.toEndpoint();
   asio::error_code ec;
@@ -82,6 +84,22 @@ UdpChannel::UdpChannel(asio::io_context& io, const std::string& host, uint16_t p
   }
 }
 
+void UdpChannel::secure(SecureSession& session, const PeerAddress& initiate_to) {
+  session_ = &session;
+  initiate_to_ = initiate_to;
+  if (initiate_to_.valid()) helloTick();
+}
+
+void UdpChannel::helloTick() {
+  std::array<uint8_t, kHandshakeSize> hello;
+  const size_t n = session_->helloIfDue(nowNs(), hello);
+  if (n) sendRaw({hello.data(), n}, initiate_to_);
+  hello_timer_.expires_after(std::chrono::milliseconds(10));
+  hello_timer_.async_wait([this](asio::error_code ec) {
+    if (!ec && socket_.is_open()) helloTick();
+  });
+}
+
 void UdpChannel::startReceiving(Handler handler) {
   handler_ = std::move(handler);
   receiveNext();
@@ -92,7 +110,15 @@ void UdpChannel::receiveNext() {
     if (ec == asio::error::operation_aborted || !socket_.is_open()) return;
     const int64_t t = nowNs();
     if (!ec && handler_) {
-      handler_(std::span<const uint8_t>(buf_.data(), n), PeerAddress::fromEndpoint(from_), t);
+      const std::span<const uint8_t> d(buf_.data(), n);
+      const PeerAddress from = PeerAddress::fromEndpoint(from_);
+      if (!session_) {
+        handler_(d, from, t);
+      } else {
+        const SecureSession::Opened o = session_->open(d, t, opened_);
+        if (o.kind == SecureSession::Opened::Kind::kData) handler_(o.bytes, from, t);
+        if (o.kind == SecureSession::Opened::Kind::kReply) sendRaw(o.bytes, from);
+      }
     }
     receiveNext();
   });
@@ -100,11 +126,19 @@ void UdpChannel::receiveNext() {
 
 void UdpChannel::close() {
   asio::error_code ec;
+  hello_timer_.cancel();
   socket_.cancel(ec);
   socket_.close(ec);
 }
 
 bool UdpChannel::sendTo(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept {
+  if (!session_) return sendRaw(datagram, to);
+  std::array<uint8_t, kMaxLinkDatagram> sealed;
+  const size_t n = session_->seal(datagram, sealed);
+  return n != 0 && sendRaw({sealed.data(), n}, to);
+}
+
+bool UdpChannel::sendRaw(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept {
   const ssize_t n = ::sendto(fd_, datagram.data(), datagram.size(), MSG_DONTWAIT,
                              reinterpret_cast<const sockaddr*>(&to.addr), to.len);
   if (n == static_cast<ssize_t>(datagram.size())) return true;

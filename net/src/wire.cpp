@@ -22,7 +22,9 @@ static_assert(kCameraStateSize == 3 * 8 + 4 + 4 + 4 + 2 + 2 + 1 + 1 + 6);
 static_assert(kMotionReportSize == 1 + 3 + 4 + 4 + 4 + 4 + 5 * 8 + 2 * (3 * 8 + 4 * 8) + 3 * 8 + 8);
 static_assert(kArmStateSize == 8 + 3 * 8 + 4 * 8 + kArmJoints * 8 + 4 + 1 + 3);
 // typeOf() and encode() know every alternative; a new one must be added to both.
-static_assert(std::variant_size_v<Payload> == 10);
+static_assert(kEStopSize == 1 + 3 + 4);
+static_assert(kSafetyStateSize == 1 + 1 + 2 + 4 + 4 + 4);
+static_assert(std::variant_size_v<Payload> == 12);
 constexpr double kPi = std::numbers::pi;
 constexpr uint8_t kMinJpegQuality = 1;
 constexpr uint8_t kMaxJpegQuality = 100;
@@ -194,7 +196,9 @@ MsgType typeOf(const Payload& p) noexcept {
     case 6: return MsgType::kCameraControl;
     case 7: return MsgType::kCameraState;
     case 8: return MsgType::kMotionReport;
-    default: return MsgType::kArmState;
+    case 9: return MsgType::kArmState;
+    case 10: return MsgType::kEStop;
+    default: return MsgType::kSafetyState;
   }
 }
 
@@ -218,6 +222,19 @@ const char* decodeErrorName(DecodeError e) noexcept {
   return "unknown";
 }
 
+const char* safetyStopName(SafetyStop s) noexcept {
+  switch (s) {
+    case SafetyStop::kNone: return "none";
+    case SafetyStop::kWatchdog: return "watchdog";
+    case SafetyStop::kEStop: return "estop";
+    case SafetyStop::kWorkspace: return "workspace";
+    case SafetyStop::kHandSpeed: return "hand_speed";
+    case SafetyStop::kJointSpeed: return "joint_speed";
+    case SafetyStop::kContact: return "contact";
+  }
+  return "unknown";
+}
+
 size_t payloadSize(MsgType t) noexcept {
   switch (t) {
     case MsgType::kCommand: return kCommandSize;
@@ -230,6 +247,8 @@ size_t payloadSize(MsgType t) noexcept {
     case MsgType::kCameraState: return kCameraStateSize;
     case MsgType::kMotionReport: return kMotionReportSize;
     case MsgType::kArmState: return kArmStateSize;
+    case MsgType::kEStop: return kEStopSize;
+    case MsgType::kSafetyState: return kSafetyStateSize;
     default: return 0;
   }
 }
@@ -340,6 +359,17 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
     w.u32(as->motion_id);
     w.u8(as->moving ? 1 : 0);
     w.zeros(3);
+  } else if (const auto* es = std::get_if<EStopMsg>(&p)) {
+    w.u8(static_cast<uint8_t>(es->action));
+    w.zeros(3);
+    w.u32(es->request_id);
+  } else if (const auto* ss = std::get_if<SafetyStateMsg>(&p)) {
+    w.u8(ss->estop_engaged ? 1 : 0);
+    w.u8(static_cast<uint8_t>(ss->last_stop));
+    w.zeros(2);
+    w.u32(ss->last_estop_id);
+    w.u32(ss->stops);
+    w.u32(ss->refused);
   }
   return size;
 }
@@ -353,7 +383,7 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
   if (r.u8() != kProtocolVersion) return DecodeError::kBadVersion;
   const uint8_t type_byte = r.u8();
   const auto type = static_cast<MsgType>(type_byte);
-  const bool defined = (type_byte >= 1 && type_byte <= 5) || (type_byte >= 16 && type_byte <= 20);
+  const bool defined = (type_byte >= 1 && type_byte <= 7) || (type_byte >= 16 && type_byte <= 20);
   if (!defined) return DecodeError::kUnknownType;
   // A type defined for a later version but not carried by this one has no payload size.
   if (payloadSize(type) == 0) return DecodeError::kUnsupportedType;
@@ -563,6 +593,36 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       if (moving > 1) return DecodeError::kOutOfRange;
       as.moving = moving == 1;
       out.payload = as;
+      return DecodeError::kOk;
+    }
+    case MsgType::kEStop: {
+      EStopMsg es;
+      const uint8_t action = r.u8();
+      if (!r.zeros(3)) return DecodeError::kBadFlags;
+      es.request_id = r.u32();
+      // Unknown actions are rejected before the cast, so a decoded action is always a declared one.
+      if (action < static_cast<uint8_t>(EStopAction::kEngage) ||
+          action > static_cast<uint8_t>(EStopAction::kClear)) {
+        return DecodeError::kOutOfRange;
+      }
+      es.action = static_cast<EStopAction>(action);
+      out.payload = es;
+      return DecodeError::kOk;
+    }
+    case MsgType::kSafetyState: {
+      SafetyStateMsg ss;
+      const uint8_t engaged = r.u8();
+      const uint8_t last_stop = r.u8();
+      if (!r.zeros(2)) return DecodeError::kBadFlags;
+      ss.last_estop_id = r.u32();
+      ss.stops = r.u32();
+      ss.refused = r.u32();
+      if (engaged > 1 || last_stop > static_cast<uint8_t>(SafetyStop::kContact)) {
+        return DecodeError::kOutOfRange;
+      }
+      ss.estop_engaged = engaged == 1;
+      ss.last_stop = static_cast<SafetyStop>(last_stop);
+      out.payload = ss;
       return DecodeError::kOk;
     }
     default: return DecodeError::kUnsupportedType;

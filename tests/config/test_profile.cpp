@@ -1,5 +1,6 @@
 #include <doctest/doctest.h>
 
+#include <array>
 #include <cstdio>
 #include <fstream>
 #include <string>
@@ -221,4 +222,70 @@ TEST_CASE("sync keys, and a calibrated motion model file replacing the model key
   std::remove(path.c_str());
   CHECK_THROWS_WITH_AS(tele::loadProfile("default", {"sync.model_file=" + path}),
                        doctest::Contains(path.c_str()), tele::ConfigError);
+}
+
+TEST_CASE("safety keys: the watchdog's timeouts and the slave's limits") {
+  const Profile d = loadProfile("default");
+  CHECK(d.safety.link_timeout_ms == 100.0);
+  CHECK(d.safety.ft_stale_ms == 50.0);
+  CHECK(d.safety.workspace_min_m == std::array<double, 3>{-0.3, -0.6, 0.0});
+  CHECK(d.safety.workspace_max_m == std::array<double, 3>{0.9, 0.6, 1.0});
+  CHECK(d.safety.max_hand_speed_m_per_s == 0.5);
+  CHECK(d.safety.max_joint_speed_rad_per_s == 2.0);
+  CHECK(d.safety.contact_stop_N == 40.0);
+
+  const Profile p = parseProfile(R"(
+[safety]
+link_timeout_ms = 250
+ft_stale_ms = 20
+workspace_min_m = [0.1, -0.2, 0.05]
+workspace_max_m = [0.6, 0.2, 0.5]
+max_hand_speed_m_per_s = 0.25
+max_joint_speed_rad_per_s = 1
+contact_stop_N = 15.5
+)",
+                                 "t.toml", {"safety.contact_stop_N=12"});
+  CHECK(p.safety.link_timeout_ms == 250.0);
+  CHECK(p.safety.ft_stale_ms == 20.0);
+  CHECK(p.safety.workspace_min_m == std::array<double, 3>{0.1, -0.2, 0.05});
+  CHECK(p.safety.workspace_max_m == std::array<double, 3>{0.6, 0.2, 0.5});
+  CHECK(p.safety.max_hand_speed_m_per_s == 0.25);
+  CHECK(p.safety.max_joint_speed_rad_per_s == 1.0);
+  CHECK(p.safety.contact_stop_N == 12.0);
+  CHECK(contains(dumpProfile(p), "[safety]\n"));
+  CHECK(contains(dumpProfile(p), "workspace_min_m = [0.1, -0.2, 0.05]"));
+}
+
+TEST_CASE("the moved link timeout and bad safety values are refused with the key named") {
+  SUBCASE("net.link_timeout_ms names its new key, in a file and in --set") {
+    const auto e = errorOf("[net]\nlink_timeout_ms = 100.0\n");
+    CHECK(contains(e,
+                   "test.toml: key 'net.link_timeout_ms' has moved: use 'safety.link_timeout_ms'"));
+    const auto s = errorOf("", {"net.link_timeout_ms=50"});
+    CHECK(contains(s, "--set net.link_timeout_ms=50"));
+    CHECK(contains(s, "use 'safety.link_timeout_ms'"));
+  }
+  SUBCASE("out of range, wrong type") {
+    CHECK(contains(errorOf("[safety]\nlink_timeout_ms = 1\n"),
+                   "key 'safety.link_timeout_ms' = 1.0 is out of range"));
+    CHECK(contains(errorOf("[safety]\nft_stale_ms = 0\n"), "key 'safety.ft_stale_ms'"));
+    CHECK(contains(errorOf("[safety]\nmax_hand_speed_m_per_s = 0\n"),
+                   "key 'safety.max_hand_speed_m_per_s' = 0.0 is out of range"));
+    CHECK(contains(errorOf("[safety]\nmax_joint_speed_rad_per_s = -1\n"), "out of range"));
+    CHECK(contains(errorOf("[safety]\ncontact_stop_N = nan\n"),
+                   "key 'safety.contact_stop_N' = nan is out of range"));
+    CHECK(contains(errorOf("[safety]\ncontact_stop_N = \"high\"\n"), "must be a number"));
+    CHECK(contains(errorOf("[safety]\nworkspace_min_m = [0, 0]\n"),
+                   "key 'safety.workspace_min_m' must be an array of three numbers"));
+    CHECK(contains(errorOf("[safety]\nworkspace_max_m = [0, 0, 100]\n"),
+                   "key 'safety.workspace_max_m' = 100.0 is out of range"));
+  }
+  SUBCASE("an empty or inverted workspace box") {
+    const auto e =
+        errorOf("[safety]\nworkspace_min_m = [0, 0, 0.5]\nworkspace_max_m = [1, 1, 0.5]\n");
+    CHECK(contains(e, "test.toml: key 'safety.workspace_min_m' must be below"));
+    CHECK(contains(e, "z: 0.5 is not below 0.5"));
+    CHECK(contains(errorOf("", {"safety.workspace_max_m=[-0.5, 1, 1]"}),
+                   "x: -0.3 is not below -0.5"));
+  }
 }

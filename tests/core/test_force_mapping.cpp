@@ -155,6 +155,32 @@ TEST_CASE("force mapping: fadeToZero ramps down at the rate limit") {
   CHECK(near(instant.fadeToZero(0.001), Vec3::Zero()));
 }
 
+TEST_CASE("force mapping: fadeToZero with a minimum rate ends in time whatever the rate limit") {
+  ForceMappingParams p = plainParams();
+  p.max_force_N = 3.3;
+  p.max_force_rate_N_per_s = 10.0;  // a slow limit: 3 N would take 300 ms
+  ForceMapping fm(p);
+  for (int i = 0; i < 1000; ++i) fm.map(wrench(Vec3(0, 3.0, 0)), Quat::Identity(), 0.001);
+  REQUIRE(near(fm.last(), Vec3(0, 3.0, 0)));
+  // 3 N in 6 ms: 500 N/s, faster than the limit, so it sets the pace: 0.5 N a tick.
+  int ticks = 0;
+  while (fm.last().norm() > 0.0 && ticks < 100) {
+    const double before = fm.last().norm();
+    const Vec3 f = fm.fadeToZero(0.001, 3.0 / 0.006);
+    CHECK(before - f.norm() <= 0.5 + 1e-9);
+    CHECK(f.y() >= 0.0);  // the direction kept, never past zero
+    ++ticks;
+  }
+  CHECK(ticks == 6);
+  // A minimum slower than the limit leaves the limit in charge.
+  for (int i = 0; i < 1000; ++i) fm.map(wrench(Vec3(0, 3.0, 0)), Quat::Identity(), 0.001);
+  CHECK(near(fm.fadeToZero(0.001, 1.0), Vec3(0, 2.99, 0), 1e-9));
+  // Without a rate limit the fade stays immediate.
+  ForceMapping instant(plainParams());
+  instant.map(wrench(Vec3(1, 2, 3)), Quat::Identity(), 0.001);
+  CHECK(near(instant.fadeToZero(0.001, 5.0), Vec3::Zero()));
+}
+
 TEST_CASE("force mapping: non-finite input gives zero") {
   ForceMappingParams p = plainParams();
   p.max_force_N = 3.3;

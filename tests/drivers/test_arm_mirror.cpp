@@ -107,6 +107,13 @@ TEST_CASE("arm mirror: starts published, forwards every call, the view follows e
   CHECK_FALSE(sim.state().moving);
   CHECK(sameState(view.state(), sim.state()));
   CHECK(arm.publications() == 203);
+
+  // Speed limits go to the inner arm: its next plan keeps within them.
+  arm.setSpeedLimits(0.01, 0.0);
+  target.p += Vec3(0.0, -0.05, 0.0);
+  REQUIRE(arm.commandHandPose(target, t_ns) == CommandResult::kAccepted);
+  CHECK(sim.slowedPlans() == 1);
+  CHECK(sim.plannedHandSpeed() <= 0.01);
   arm.close();
 }
 

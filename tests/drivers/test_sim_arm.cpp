@@ -329,3 +329,64 @@ TEST_CASE("sim arm: a path leaving the workspace holds and counts an IK failure"
   for (int k = 0; k < 100; ++k) arm.update(t + k * kStepNs);
   CHECK((arm.state().X_base_hand.p - p_stop).norm() == 0.0);
 }
+
+TEST_CASE("sim arm: speed limits stretch the plan so the measured speeds keep within them") {
+  // A long motion from rest: Fro(L) alone gives a peak of about 1.875 L / T.
+  const Vec3 d = Vec3(-0.12, 0.15, 0.10);
+  double free_peak_m_per_s = 0.0;
+  double free_joint_rad_per_s = 0.0;
+  {
+    SimArm free(SimArmParams{});
+    REQUIRE(free.commandHandPose(offsetFromHome(free, d), 0) == CommandResult::kAccepted);
+    free_peak_m_per_s = free.plannedHandSpeed();
+    free_joint_rad_per_s = free.plannedJointSpeed();
+    CHECK(free.slowedPlans() == 0);
+  }
+  REQUIRE(free_peak_m_per_s > 0.05);
+  REQUIRE(free_joint_rad_per_s > 0.05);
+  struct Limits {
+    double hand_m_per_s, joint_rad_per_s;
+  };
+  for (const Limits lim : {Limits{0.02, 0.0}, Limits{0.0, 0.05}, Limits{0.03, 0.04}}) {
+    CAPTURE(lim.hand_m_per_s);
+    CAPTURE(lim.joint_rad_per_s);
+    SimArm arm(SimArmParams{});
+    arm.setSpeedLimits(lim.hand_m_per_s, lim.joint_rad_per_s);
+    REQUIRE(arm.commandHandPose(offsetFromHome(arm, d), 0) == CommandResult::kAccepted);
+    CHECK(arm.slowedPlans() == 1);
+    // Measured as the slave does: finite differences per 1 ms tick, and a replan mid-way.
+    double hand = 0.0;
+    double joint = 0.0;
+    Vec3 p = arm.state().X_base_hand.p;
+    tele::JointVector q = arm.state().q;
+    int64_t t = 0;
+    bool replanned = false;
+    while (arm.state().moving && t < tele::sToNs(120.0)) {
+      t += kStepNs;
+      arm.update(t);
+      hand = std::max(hand, (arm.state().X_base_hand.p - p).norm() / 1e-3);
+      joint = std::max(joint, (arm.state().q - q).cwiseAbs().maxCoeff() / 1e-3);
+      p = arm.state().X_base_hand.p;
+      q = arm.state().q;
+      if (!replanned && t >= tele::sToNs(1.0)) {
+        REQUIRE(arm.commandHandPose(offsetFromHome(arm, d * 1.2), t) == CommandResult::kAccepted);
+        replanned = true;
+      }
+    }
+    CHECK_FALSE(arm.state().moving);
+    CHECK((arm.state().X_base_hand.p - offsetFromHome(arm, d * 1.2).p).norm() < 1e-6);
+    if (lim.hand_m_per_s > 0) CHECK(hand <= lim.hand_m_per_s);
+    if (lim.joint_rad_per_s > 0) CHECK(joint <= lim.joint_rad_per_s);
+    // The limit was what bound: the motion went close to it, not far below.
+    if (lim.hand_m_per_s > 0 && lim.joint_rad_per_s == 0) CHECK(hand > 0.7 * lim.hand_m_per_s);
+    if (lim.joint_rad_per_s > 0 && lim.hand_m_per_s == 0) {
+      CHECK(joint > 0.7 * lim.joint_rad_per_s);
+    }
+  }
+  // Limits above what the model asks change nothing.
+  SimArm loose(SimArmParams{});
+  loose.setSpeedLimits(10 * free_peak_m_per_s, 10 * free_joint_rad_per_s);
+  REQUIRE(loose.commandHandPose(offsetFromHome(loose, d), 0) == CommandResult::kAccepted);
+  CHECK(loose.slowedPlans() == 0);
+  CHECK(loose.plannedDurationS() == doctest::Approx(loose.modelDurationS(d.norm() * 1e3)));
+}

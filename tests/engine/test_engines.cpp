@@ -13,6 +13,7 @@
 #include "tele/engine/slave_engine.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/net/wire.hpp"
+#include "test_keys.hpp"
 #include "wait_for.hpp"
 
 using namespace tele;
@@ -22,7 +23,8 @@ namespace {
 
 Profile directProfile(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {"link.enabled=false", "net.slave_control_port=0",
-                                   "net.slave_video_port=0", "realtime.lock_memory=false"};
+                                   "net.slave_video_port=0", "realtime.lock_memory=false",
+                                   "security.key_dir=" + test::keyDir()};
   sets.insert(sets.end(), extra.begin(), extra.end());
   return loadProfile("default", sets);
 }
@@ -280,12 +282,16 @@ TEST_CASE("video goes only to the control channel's master host") {
   io.poll();
   s.stop();
   CHECK(received == 0);
-  CHECK(s.slave.metrics()["video"]["rejected_unexpected"].get<uint64_t>() >= 50);
+  // Its plain hellos do not authenticate (with --insecure, the host check refuses them).
+  CHECK(s.slave.metrics()["security"]["video"]["auth_rejected"].get<uint64_t>() >= 50);
   CHECK(s.slave.metrics()["video"]["master_changes"] == 1);
 }
 
-TEST_CASE("hostile datagrams are counted and never move the arm") {
-  Profile p = directProfile();
+// Insecure, the decoder and the peer checks are all there is; secure, nothing unauthentic even
+// reaches the decoder.
+static void hostileDatagrams(bool insecure) {
+  CAPTURE(insecure);
+  Profile p = directProfile({"security.insecure=" + std::string(insecure ? "true" : "false")});
   SimSlaveDevices dev(p);
   SlaveEngine slave(p, dev.mirrored, dev.fts, &dev.camera);
   slave.start();
@@ -322,21 +328,41 @@ TEST_CASE("hostile datagrams are counted and never move the arm") {
     ++sent;
     if (i % 200 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
   }
-  REQUIRE(waitFor([&] { return slave.status().rejected >= static_cast<uint64_t>(sent); }, 10.0));
+  REQUIRE(waitFor(
+      [&] {
+        const SlaveStatus st = slave.status();
+        return st.rejected + st.auth_rejected >= static_cast<uint64_t>(sent);
+      },
+      10.0));
   slave.stop();
   const auto m = slave.metrics();
-  CHECK(m["rejected"]["total"] == sent);
   CHECK(m["commands_received"] == 0);
   CHECK(m["arm"]["motions"] == 0);
   CHECK(dev.arm.state().q == q_before);
+  if (!insecure) {
+    CHECK(m["auth_rejected"] == sent);
+    CHECK(m["rejected"]["total"] == 0);
+    return;
+  }
+  CHECK(m["rejected"]["total"] == sent);
   CHECK(m["rejected"]["bad_magic"].get<int>() > 0);
   CHECK(m["rejected"]["truncated"].get<int>() > 0);
   CHECK(m["rejected"]["non_finite"].get<int>() > 0);
   CHECK(m["rejected"]["out_of_range"].get<int>() > 0);
 }
 
-TEST_CASE("a second sender cannot steer the arm while the master is alive") {
-  Session s(directProfile());
+TEST_CASE("hostile datagrams are counted and never move the arm") {
+  SUBCASE("insecure") {
+    hostileDatagrams(true);
+  }
+  SUBCASE("secure") {
+    hostileDatagrams(false);
+  }
+}
+
+static void secondSender(bool insecure) {
+  CAPTURE(insecure);
+  Session s(directProfile({"security.insecure=" + std::string(insecure ? "true" : "false")}));
   REQUIRE(waitFor([&] { return s.slave.status().commands_received > 500; }, 20.0));
   asio::io_context io;
   net::UdpChannel intruder(io, "127.0.0.1", 0, "intruder");
@@ -348,13 +374,29 @@ TEST_CASE("a second sender cannot steer the arm while the master is alive") {
     const size_t n = net::encode(net::Header{net::MsgType::kCommand, 1, nowNs()}, cmd, buf);
     intruder.sendTo({buf.data(), n}, to);
   }
-  REQUIRE(waitFor([&] { return s.slave.status().rejected >= 500; }, 10.0));
+  REQUIRE(waitFor(
+      [&] {
+        const SlaveStatus st = s.slave.status();
+        return st.rejected + st.auth_rejected >= 500;
+      },
+      10.0));
   s.stop();
   const auto sm = s.slave.metrics();
-  CHECK(sm["rejected"]["unexpected_peer"] == 500);
+  // Secure, its plain commands do not authenticate; insecure, the pinned master refuses them.
+  CHECK(sm[insecure ? "rejected" : "security"][insecure ? "unexpected_peer" : "auth_rejected"] ==
+        500);
   CHECK(sm["link"]["master_changes"] == 1);
   // The arm followed the operator only: it is nowhere near the intruder's target.
   CHECK((s.slave_dev.arm.state().X_base_hand.p - cmd.X_base_hand.p).norm() > 0.1);
+}
+
+TEST_CASE("a second sender cannot steer the arm while the master is alive") {
+  SUBCASE("insecure") {
+    secondSender(true);
+  }
+  SUBCASE("secure") {
+    secondSender(false);
+  }
 }
 
 TEST_CASE("when the slave goes silent the force fades out and the mapping re-anchors") {

@@ -17,6 +17,7 @@
 #include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
 #include "tele/gui/operator_window.hpp"
+#include "test_keys.hpp"
 #include "x_input.hpp"
 
 using namespace tele;
@@ -38,10 +39,11 @@ video::RgbFrame crop(const std::vector<uint8_t>& rgb, int width, const gui::Rect
 // Master (pointer stylus) and slave in this process, the window on the master.
 struct GuiSession {
   explicit GuiSession(std::vector<std::string> extra) {
-    std::vector<std::string> sets = {"link.enabled=false",     "net.slave_control_port=0",
-                                     "net.slave_video_port=0", "realtime.lock_memory=false",
-                                     "video.fps=30",           "video.follow_hand=false",
-                                     "master.device=pointer"};
+    std::vector<std::string> sets = {
+        "link.enabled=false",     "net.slave_control_port=0",
+        "net.slave_video_port=0", "realtime.lock_memory=false",
+        "video.fps=30",           "video.follow_hand=false",
+        "master.device=pointer",  "security.key_dir=" + test::keyDir()};
     sets.insert(sets.end(), extra.begin(), extra.end());
     profile = loadProfile("default", sets);
     slave_dev = std::make_unique<SimSlaveDevices>(profile);
@@ -214,6 +216,48 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
         },
         10.0));
   }
+}
+
+TEST_CASE("the E-STOP button and the E key engage the slave's e-stop; Clear and shift+E clear it") {
+  GuiSession s({"video.enabled=false"});
+  REQUIRE(s.frames([&] { return s.status.safety_valid && s.status.link_state == "up"; }, 30.0));
+  CHECK_FALSE(s.status.estop_engaged);
+  auto click = [&](const char* label) {
+    const gui::Rect b = s.window->buttonRect(label);
+    REQUIRE(b.w > 0);
+    s.pointerTo(b.x + b.w / 2, b.y + b.h / 2);
+    s.button(true);
+    s.button(false);
+  };
+  auto engaged = [&](bool want) {
+    return s.frames(
+        [&] { return s.status.estop_engaged == want && s.slave->status().estop_engaged == want; },
+        10.0);
+  };
+  click("E-STOP");
+  REQUIRE(engaged(true));
+  CHECK(s.status.slave_last_stop == "estop");
+  click("Clear e-stop");
+  REQUIRE(engaged(false));
+  // The keys, with the pointer away from any button.
+  s.pointerTo(s.window->layout().scene.x + 40, s.window->layout().scene.y + 40);
+  s.x11.key("e", true);
+  s.frames(2);
+  s.x11.key("e", false);
+  REQUIRE(engaged(true));
+  s.x11.key("Shift_L", true);
+  s.x11.key("e", true);
+  s.frames(2);
+  s.x11.key("e", false);
+  s.x11.key("Shift_L", false);
+  REQUIRE(engaged(false));
+  const auto wm = s.window->metrics();
+  CHECK(wm["estop_engage_requests"] == 2);
+  CHECK(wm["estop_clear_requests"] == 2);
+  s.master->stop();
+  s.slave->stop();
+  CHECK(s.slave->metrics()["safety"]["estop_engagements"] == 2);
+  CHECK(s.slave->metrics()["safety"]["estop_clears"] == 2);
 }
 
 TEST_CASE("screenshots are written as PNG, or JPEG for .jpg, and bad ones say why") {

@@ -4,6 +4,7 @@
 #include <X11/extensions/XTest.h>
 
 #include <stdexcept>
+#include <string>
 
 namespace tele::test {
 
@@ -36,6 +37,13 @@ void XInput::moveTo(int x, int y) {
 
 void XInput::leftButton(bool down) {
   XTestFakeButtonEvent(dpy(display_), 1, down ? True : False, CurrentTime);
+  XSync(dpy(display_), False);  // the server has taken the event
+}
+
+void XInput::key(const char* keysym_name, bool down) {
+  const KeyCode code = XKeysymToKeycode(dpy(display_), XStringToKeysym(keysym_name));
+  if (code == 0) throw std::runtime_error(std::string("no key for keysym ") + keysym_name);
+  XTestFakeKeyEvent(dpy(display_), code, down ? True : False, CurrentTime);
   XSync(dpy(display_), False);  // the server has taken the event
 }
 

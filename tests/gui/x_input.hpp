@@ -17,6 +17,8 @@ class XInput {
   void moveTo(int x, int y);
   // Presses or releases the left button.
   void leftButton(bool down);
+  // Presses or releases the key of an X keysym name ("e", "Shift_L").
+  void key(const char* keysym_name, bool down);
 
  private:
   void* display_ = nullptr;  // Display*

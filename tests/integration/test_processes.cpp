@@ -167,8 +167,11 @@ TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing cra
   REQUIRE(r.code == 0);
   const auto s = tele::readJsonFile(dir + "/slave.json");
   const auto m = tele::readJsonFile(dir + "/master.json");
-  // Junk sent to the link is relayed to the slave, so the slave sees all of it.
-  CHECK(s["rejected"]["bad_magic"].get<int>() + s["rejected"]["truncated"].get<int>() == sent);
+  // Junk sent to the link is relayed to the slave, so the slave sees all of it: none of it
+  // authenticates, none reaches the decoder.
+  CHECK(s["auth_rejected"].get<int>() == sent);
+  CHECK(s["rejected"]["total"] == 0);
+  CHECK(s["replay_rejected"] == 0);
   CHECK(m["ft_samples_lost"] == 0);
   CHECK(s["commands_refused"]["invalid"] == 0);
 }
@@ -203,17 +206,71 @@ TEST_CASE("bad configuration and command-line values stop start-up with one clea
 TEST_CASE("a port in use is a clear start-up error") {
   asio::io_context io;
   tele::net::UdpChannel squatter(io, "127.0.0.1", 0, "squatter");
-  const RunResult r = run(kBin + "/tele-slave --duration 1 --set net.slave_control_port=" +
-                          std::to_string(squatter.localPort()));
+  const RunResult r =
+      run(kBin + "/tele-slave --duration 1 --insecure --set net.slave_control_port=" +
+          std::to_string(squatter.localPort()));
   INFO(r.output);
   CHECK(r.code != 0);
   CHECK(r.output.find("slave control: cannot bind UDP 127.0.0.1:") != std::string::npos);
+}
+
+TEST_CASE("the link's keys: made by tele-keygen, required, refused when open to others") {
+  const std::string dir = (fs::temp_directory_path() / "tele_it_keys").string();
+  fs::remove_all(dir);
+  RunResult r = run(kBin + "/tele-keygen " + dir);
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  CHECK((fs::status(dir + "/slave.key").permissions() & fs::perms::all) ==
+        (fs::perms::owner_read | fs::perms::owner_write));
+  // Keys are never overwritten by accident.
+  r = run(kBin + "/tele-keygen " + dir);
+  CHECK(r.code == 2);
+  CHECK(r.output.find("exists: pass --force") != std::string::npos);
+
+  struct Case {
+    std::string exe, args, expect;
+  };
+  fs::create_directories(dir + "/odd/master.key");
+  fs::copy_file(dir + "/slave.key", dir + "/open.key");
+  fs::permissions(dir + "/open.key", fs::perms::group_read, fs::perm_options::add);
+  const std::string ports = " --set net.slave_control_port=" + std::to_string(freePort()) +
+                            " --set link.master_port=" + std::to_string(freePort());
+  for (const Case& c : {
+           Case{"tele-slave", "", "security.key_dir is not set: make keys with `tele-keygen DIR`"},
+           Case{"tele-master", "", "or pass --insecure"},
+           Case{"tele-slave", "--set security.key_dir=/nonexistent", "/nonexistent/slave.key"},
+           Case{"tele-master", "--set security.key_dir=" + dir + "/odd", "is not a regular file"},
+           Case{"tele-demo", "--set security.key_dir=/nonexistent", "/nonexistent/master.key"},
+       }) {
+    r = run(kBin + "/" + c.exe + " --duration 1 " + c.args + ports);
+    INFO(c.exe << " " << c.args << " -> " << r.output);
+    CHECK(r.code == 2);
+    CHECK(r.output.find(c.expect) != std::string::npos);
+    CHECK(std::count(r.output.begin(), r.output.end(), '\n') == 1);
+    CHECK(r.output.find("ready") == std::string::npos);
+  }
+  // A secret key group or others can read is refused, naming the fix.
+  fs::rename(dir + "/slave.key", dir + "/slave.key.orig");
+  fs::rename(dir + "/open.key", dir + "/slave.key");
+  r = run(kBin + "/tele-slave --duration 1 --set security.key_dir=" + dir + ports);
+  INFO(r.output);
+  CHECK(r.code == 2);
+  CHECK(r.output.find("is accessible by group or others (mode 0640): chmod 600") !=
+        std::string::npos);
+
+  // --insecure runs, and says so loudly.
+  r = run(kBin + "/tele-slave --duration 0.5 --insecure" + ports);
+  CHECK(r.code == 0);
+  CHECK(r.output.find("INSECURE LINK") != std::string::npos);
+  CHECK(r.output.find("command the arm") != std::string::npos);
+  fs::remove_all(dir);
 }
 
 TEST_CASE("SIGINT and SIGTERM stop each executable cleanly, with its metrics written") {
   const std::string dir = (fs::temp_directory_path() / "tele_it_signals").string();
   fs::remove_all(dir);
   fs::create_directories(dir);
+  REQUIRE(run(kBin + "/tele-keygen " + dir + "/keys").code == 0);
   const std::string port = std::to_string(freePort());
   struct Case {
     std::string exe;
@@ -223,12 +280,12 @@ TEST_CASE("SIGINT and SIGTERM stop each executable cleanly, with its metrics wri
        {Case{"tele-slave", "INT"}, Case{"tele-link", "TERM"}, Case{"tele-master", "INT"}}) {
     const std::string out = dir + "/" + c.exe + ".json";
     // --preserve-status: the exit code is the program's own, not timeout's.
-    const RunResult r = run("timeout --preserve-status -s " + c.signal + " 2 " + kBin + "/" +
-                            c.exe + " --set net.slave_control_port=" + port +
-                            " --set link.master_port=" + std::to_string(freePort()) +
-                            " --set net.slave_video_port=" + std::to_string(freePort()) +
-                            " --set link.master_video_port=" + std::to_string(freePort()) +
-                            " --metrics-out " + out);
+    const RunResult r = run(
+        "timeout --preserve-status -s " + c.signal + " 2 " + kBin + "/" + c.exe +
+        " --set security.key_dir=" + dir + "/keys" + " --set net.slave_control_port=" + port +
+        " --set link.master_port=" + std::to_string(freePort()) +
+        " --set net.slave_video_port=" + std::to_string(freePort()) +
+        " --set link.master_video_port=" + std::to_string(freePort()) + " --metrics-out " + out);
     INFO(c.exe << ": " << r.output);
     CHECK(r.code == 0);
     CHECK(r.output.find(": ready") != std::string::npos);

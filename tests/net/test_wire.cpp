@@ -294,6 +294,8 @@ TEST_CASE("every message type round-trips exactly") {
       sampleCameraState(),
       sampleMotionReport(),
       sampleArmState(),
+      EStopMsg{EStopAction::kClear, 0xCAFEF00Du},
+      SafetyStateMsg{true, SafetyStop::kContact, 3, 4, 5},
   };
   for (const auto& p : payloads) {
     const auto b = encoded(p, 0xFFFFFFFEu, -7);
@@ -352,7 +354,7 @@ TEST_CASE("encode refuses a buffer that is too small") {
 TEST_CASE("a video fragment carries a variable payload, copied in and viewed out") {
   CHECK(typeOf(sampleVideo()) == MsgType::kVideoFragment);
   CHECK(payloadSize(MsgType::kVideoFragment) == kVideoFragmentFixedSize);
-  CHECK(kMaxVideoFragmentData == 1416);
+  CHECK(kMaxVideoFragmentData == 1376);
 
   const auto b = encoded(sampleVideo(), 42, 99);
   REQUIRE(b.size() == kHeaderSize + kVideoFragmentFixedSize + 300);
@@ -528,13 +530,13 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
     b[5] = 200;
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
     // The gaps between the defined ranges and the first byte past them are unknown.
-    for (const int t : {6, 15, 21}) {
+    for (const int t : {8, 15, 21}) {
       CAPTURE(t);
       b[5] = static_cast<uint8_t>(t);
       CHECK(decodeBytes(b) == DecodeError::kUnknownType);
     }
     // Version 1 carries every type it defines; none is kUnsupportedType any more.
-    for (const int t : {1, 2, 3, 4, 5, 16, 17, 18, 19, 20}) {
+    for (const int t : {1, 2, 3, 4, 5, 6, 7, 16, 17, 18, 19, 20}) {
       CAPTURE(t);
       CHECK(payloadSize(static_cast<MsgType>(t)) > 0);
     }
@@ -1196,16 +1198,146 @@ TEST_CASE("malformed arm states are rejected with their reasons") {
   }
 }
 
+TEST_CASE("e-stop requests round-trip with the documented layout") {
+  CHECK(typeOf(EStopMsg{}) == MsgType::kEStop);
+  CHECK(payloadSize(MsgType::kEStop) == kEStopSize);
+  CHECK(kEStopSize == 8);
+  for (const EStopAction a : {EStopAction::kEngage, EStopAction::kClear}) {
+    CAPTURE(static_cast<int>(a));
+    const auto b = encoded(EStopMsg{a, 0x11223344u}, 12, 34);
+    REQUIRE(b.size() == kHeaderSize + kEStopSize);
+    CHECK(b[5] == 6);
+    CHECK(getU16(b, 12) == kEStopSize);
+    CHECK(b[kHeaderSize] == static_cast<uint8_t>(a));
+    CHECK(std::all_of(b.begin() + kHeaderSize + 1, b.begin() + kHeaderSize + 4,
+                      [](uint8_t x) { return x == 0; }));
+    CHECK(getU32(b, kHeaderSize + 4) == 0x11223344u);
+    Message m;
+    REQUIRE(decode(b, m) == DecodeError::kOk);
+    CHECK(m.header.type == MsgType::kEStop);
+    CHECK(m.header.seq == 12);
+    CHECK(m.header.sender_ns == 34);
+    REQUIRE(std::holds_alternative<EStopMsg>(m.payload));
+    CHECK(std::get<EStopMsg>(m.payload).action == a);
+    CHECK(std::get<EStopMsg>(m.payload).request_id == 0x11223344u);
+  }
+  CHECK(static_cast<int>(EStopAction::kEngage) == 1);
+  CHECK(static_cast<int>(EStopAction::kClear) == 2);
+}
+
+TEST_CASE("malformed e-stop requests are rejected with their reasons") {
+  const auto good = encoded(EStopMsg{EStopAction::kEngage, 5});
+  REQUIRE(decodeBytes(good) == DecodeError::kOk);
+  SUBCASE("unknown action") {
+    for (const int v : {0, 3, 0x80, 255}) {
+      CAPTURE(v);
+      auto b = good;
+      b[kHeaderSize] = static_cast<uint8_t>(v);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+  }
+  SUBCASE("nonzero reserved bytes") {
+    for (size_t i = 1; i < 4; ++i) {
+      auto b = good;
+      b[kHeaderSize + i] = 1;
+      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    }
+  }
+  SUBCASE("wrong payload size") {
+    auto b = encoded(ClockPingMsg{1, 2});  // 16 bytes labelled as an e-stop
+    b[5] = static_cast<uint8_t>(MsgType::kEStop);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+    b = good;
+    b.push_back(0);
+    CHECK(decodeBytes(b) == DecodeError::kLengthMismatch);
+  }
+}
+
+TEST_CASE("safety states round-trip with the documented layout") {
+  CHECK(typeOf(SafetyStateMsg{}) == MsgType::kSafetyState);
+  CHECK(payloadSize(MsgType::kSafetyState) == kSafetyStateSize);
+  CHECK(kSafetyStateSize == 16);
+  const SafetyStateMsg s{true, SafetyStop::kJointSpeed, 0xA1A2A3A4u, 0xB1B2B3B4u, 0xC1C2C3C4u};
+  const auto b = encoded(s, 3, 4);
+  REQUIRE(b.size() == kHeaderSize + kSafetyStateSize);
+  CHECK(b[5] == 7);
+  CHECK(b[kHeaderSize] == 1);
+  CHECK(b[kHeaderSize + 1] == 5);
+  CHECK(getU16(b, kHeaderSize + 2) == 0);
+  CHECK(getU32(b, kHeaderSize + 4) == 0xA1A2A3A4u);
+  CHECK(getU32(b, kHeaderSize + 8) == 0xB1B2B3B4u);
+  CHECK(getU32(b, kHeaderSize + 12) == 0xC1C2C3C4u);
+  Message m;
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  REQUIRE(std::holds_alternative<SafetyStateMsg>(m.payload));
+  const auto& d = std::get<SafetyStateMsg>(m.payload);
+  CHECK(d.estop_engaged);
+  CHECK(d.last_stop == SafetyStop::kJointSpeed);
+  CHECK(d.last_estop_id == s.last_estop_id);
+  CHECK(d.stops == s.stops);
+  CHECK(d.refused == s.refused);
+  // Every reason round-trips, and has its own snake_case name.
+  std::vector<std::string> names;
+  for (int r = 0; r <= static_cast<int>(SafetyStop::kContact); ++r) {
+    CAPTURE(r);
+    SafetyStateMsg x;
+    x.last_stop = static_cast<SafetyStop>(r);
+    REQUIRE(decode(encoded(x), m) == DecodeError::kOk);
+    CHECK(std::get<SafetyStateMsg>(m.payload).last_stop == x.last_stop);
+    CHECK_FALSE(std::get<SafetyStateMsg>(m.payload).estop_engaged);
+    const std::string n = safetyStopName(x.last_stop);
+    CHECK(n.find_first_not_of("abcdefghijklmnopqrstuvwxyz_") == std::string::npos);
+    for (const auto& o : names) CHECK(o != n);
+    names.push_back(n);
+  }
+}
+
+TEST_CASE("malformed safety states are rejected with their reasons") {
+  const auto good = encoded(SafetyStateMsg{true, SafetyStop::kEStop, 1, 2, 3});
+  REQUIRE(decodeBytes(good) == DecodeError::kOk);
+  SUBCASE("engaged not 0 or 1, unknown stop reason") {
+    for (const int v : {2, 255}) {
+      auto b = good;
+      b[kHeaderSize] = static_cast<uint8_t>(v);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+    for (const int v : {7, 200}) {
+      auto b = good;
+      b[kHeaderSize + 1] = static_cast<uint8_t>(v);
+      CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    }
+  }
+  SUBCASE("nonzero reserved bytes") {
+    for (size_t i = 2; i < 4; ++i) {
+      auto b = good;
+      b[kHeaderSize + i] = 0x10;
+      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
+    }
+  }
+  SUBCASE("wrong payload size") {
+    auto b = encoded(EStopMsg{});  // 8 bytes labelled as a safety state
+    b[5] = static_cast<uint8_t>(MsgType::kSafetyState);
+    CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
+  }
+}
+
 TEST_CASE("every truncation of every message type is rejected") {
   CommandMsg reporting = sampleCommand();
   reporting.flags = kCommandReportResult;
   const std::vector<Payload> payloads = {
-      sampleCommand(),     reporting,
-      sampleFt(),          HeartbeatMsg{Role::kSlave, 99, Pose{}},
-      ClockPingMsg{5, 6},  ClockPongMsg{5, 6, 7, 8},
-      sampleVideo(),       zoomControl(-3),
-      sampleCameraState(), sampleMotionReport(),
+      sampleCommand(),
+      reporting,
+      sampleFt(),
+      HeartbeatMsg{Role::kSlave, 99, Pose{}},
+      ClockPingMsg{5, 6},
+      ClockPongMsg{5, 6, 7, 8},
+      sampleVideo(),
+      zoomControl(-3),
+      sampleCameraState(),
+      sampleMotionReport(),
       sampleArmState(),
+      EStopMsg{EStopAction::kEngage, 9},
+      SafetyStateMsg{true, SafetyStop::kWatchdog, 1, 2, 3},
   };
   for (const auto& p : payloads) {
     const auto full = encoded(p);
@@ -1245,6 +1377,8 @@ TEST_CASE("random and mutated input never reads out of bounds and is always clas
       encoded(sampleCameraState()),
       encoded(sampleMotionReport()),
       encoded(sampleArmState()),
+      encoded(EStopMsg{EStopAction::kEngage, 77}),
+      encoded(SafetyStateMsg{false, SafetyStop::kHandSpeed, 1, 2, 3}),
       encoded(CommandMsg{Pose{}, 0, kCommandReportResult})};
   RejectCounters counts;
   for (int i = 0; i < 200000; ++i) {

@@ -1,5 +1,5 @@
 // Command-line options every tele executable shares: --profile, --set, --duration,
-// --metrics-out, --print-profile, --threading; and the one-line error path of main().
+// --metrics-out, --print-profile, --threading, --insecure; and the one-line error path of main().
 //
 //   CLI::App app{"tele-slave"};
 //   tele::CommonArgs args;
@@ -23,13 +23,15 @@ struct CommonArgs {
   std::string metrics_out;
   bool print_profile = false;
   std::string threading;  // --threading: applied after the --set overrides
+  bool insecure = false;  // --insecure: security.insecure=true, after the --set overrides
 
   // Loads the profile with the overrides. Throws tele::ConfigError.
   [[nodiscard]] Profile load() const { return loadProfile(profile, overrides()); }
-  // The --set overrides, then --threading's.
+  // The --set overrides, then --threading's and --insecure's.
   [[nodiscard]] std::vector<std::string> overrides() const {
     std::vector<std::string> all = sets;
     if (!threading.empty()) all.push_back("threading.mode=" + threading);
+    if (insecure) all.push_back("security.insecure=true");
     return all;
   }
 };

@@ -60,7 +60,27 @@ struct NetConfig {
   uint16_t master_video_port = 0;         // the master receives video here; 0: any free port
   double heartbeat_ms = 20.0;
   double clock_sync_ms = 100.0;
-  double link_timeout_ms = 100.0;  // no valid datagram for this long: link state "down"
+  // link_timeout_ms moved to [safety] (SafetyConfig::link_timeout_ms).
+};
+
+// The watchdog and the safety limits, [safety] (docs/safety.md).
+//   link_timeout_ms: nothing valid from the peer for this long: link state "down"; the slave
+//                    holds the arm (the watchdog), the master drops its mapping's anchor.
+//   ft_stale_ms:     the newest FT sample arrived this long ago: the master fades the force to
+//                    zero within 10 ms.
+//   workspace_*_m:   the box (base frame) the hand's commanded and measured positions stay in;
+//                    commands outside are refused, an arm found outside is held.
+//   max_*_speed_*:   the slave plans no motion faster and holds the arm if it measures faster.
+//   contact_stop_N:  a tared contact force above this holds the arm; commands that press further
+//                    into the contact are refused until it has eased.
+struct SafetyConfig {
+  double link_timeout_ms = 100.0;
+  double ft_stale_ms = 50.0;
+  std::array<double, 3> workspace_min_m{-0.3, -0.6, 0.0};
+  std::array<double, 3> workspace_max_m{0.9, 0.6, 1.0};
+  double max_hand_speed_m_per_s = 0.5;
+  double max_joint_speed_rad_per_s = 2.0;
+  double contact_stop_N = 40.0;
 };
 
 struct RealtimeSettings {
@@ -203,6 +223,14 @@ struct LogConfig {
   std::string level = "info";
 };
 
+// Authenticated encryption of the link (net/secure_session.hpp).
+struct SecurityConfig {
+  // Holds master.key + slave.pub on the master, slave.key + master.pub on the slave (tele-keygen
+  // writes all four). Relative paths are from the working directory.
+  std::string key_dir;
+  bool insecure = false;  // plain datagrams, no authentication: lab use only (--insecure)
+};
+
 struct Profile {
   ProfileInfo profile;
   LinkConfig link;
@@ -216,8 +244,10 @@ struct Profile {
   FtsConfig fts;
   OperatorConfig op;
   LogConfig log;
+  SecurityConfig security;
   SweepConfig sweep;
   SyncConfig sync;
+  SafetyConfig safety;
 };
 
 // The CPUs a process of `side` ("master", "slave" or "link") runs on: its own list when set;

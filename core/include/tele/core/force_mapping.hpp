@@ -31,13 +31,16 @@ class ForceMapping {
   Vec3 map(const Wrench& w_sensor, const Quat& R_base_sensor, double dt_s) noexcept;
   // Ramp the output towards zero at the rate limit (no sample to render). Real-time safe.
   Vec3 fadeToZero(double dt_s) noexcept;
+  // The same at the faster of the rate limit and `min_rate_N_per_s`, so that a fade can be
+  // made to end in a given time whatever the rate limit. Real-time safe.
+  Vec3 fadeToZero(double dt_s, double min_rate_N_per_s) noexcept;
 
   [[nodiscard]] const Vec3& last() const noexcept { return last_; }
   [[nodiscard]] uint64_t clampCount() const noexcept { return clamped_; }
   [[nodiscard]] uint64_t rateLimitCount() const noexcept { return rate_limited_; }
 
  private:
-  Vec3 limitRate(const Vec3& wanted, double dt_s) noexcept;
+  Vec3 limitRate(const Vec3& wanted, double dt_s, double rate_N_per_s) noexcept;
 
   ForceMappingParams params_;
   Quat R_device_base_;

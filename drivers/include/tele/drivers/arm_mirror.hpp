@@ -62,6 +62,8 @@ class MirroredArm final : public RobotArm {
   // Forward to the inner arm, then publish its state for the view. Owner thread. Real-time safe.
   void update(int64_t now_ns) noexcept override;
   void hold(int64_t now_ns) noexcept override;
+  // Forwards to the inner arm. Owner thread, not real-time.
+  void setSpeedLimits(double max_hand_speed_m_per_s, double max_joint_speed_rad_per_s) override;
   // The inner arm's live state. Owner thread only (readers use view()). Real-time safe.
   [[nodiscard]] const ArmState& state() const noexcept override { return inner_.state(); }
   // Forwards to the inner arm. Real-time safe.

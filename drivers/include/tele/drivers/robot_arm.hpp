@@ -41,6 +41,13 @@ class RobotArm {
   virtual void update(int64_t now_ns) noexcept = 0;
   // Stops where the arm is (zero velocity). Real-time safe.
   virtual void hold(int64_t now_ns) noexcept = 0;
+  // Speed limits for the motions commandHandPose() plans from now on: the hand's tool point no
+  // faster than `max_hand_speed_m_per_s`, no joint faster than `max_joint_speed_rad_per_s` (0:
+  // no limit). A driver whose controller cannot limit speed may ignore it: the slave engine
+  // also holds the arm when it measures either speed above its limit. Before start; not
+  // real-time.
+  virtual void setSpeedLimits(double /*max_hand_speed_m_per_s*/,
+                              double /*max_joint_speed_rad_per_s*/) {}
   [[nodiscard]] virtual const ArmState& state() const noexcept = 0;
   // The hand pose the arm starts in; the master anchors its mapping to it.
   [[nodiscard]] virtual Pose homePose() const noexcept = 0;

@@ -9,7 +9,8 @@
 //            allocation, lock, blocking call or exception).
 //   net-rx   Asio on the control socket: decodes and validates every datagram, pushes FT
 //            samples (in order only) into the SPSC ring, motion reports and arm states into the
-//            display's rings, answers clock sync, tracks the link; sends heartbeats and clock
+//            display's rings, keeps the slave's safety state, answers clock sync, tracks the
+//            link; sends heartbeats (with the e-stop request until the slave agrees) and clock
 //            pings on timers.
 //   video-rx Asio on the video socket: reassembles frames, queues them for the decoder.
 //   decode   decodes the newest queued JPEG into a preallocated frame pool; asleep when idle.
@@ -64,6 +65,11 @@ struct MasterStatus {
   net::CameraStateMsg camera;         // the slave camera's newest state
   VrSyncStatus sync;                  // the VR arm's synchronisation (sync.mode)
   uint64_t commands_refused = 0;      // blocking: operator input refused while busy, since start
+  bool estop_requested = false;       // requestEStop(true) is the standing request
+  bool safety_valid = false;          // a safety state has arrived from the slave
+  bool estop_engaged = false;         // the slave's latched e-stop, as it reports it
+  uint64_t slave_safety_stops = 0;    // the slave held the arm for safety this often (wraps)
+  std::string slave_last_stop = "none";  // why it last did (net::safetyStopName)
 };
 
 class MasterEngine {
@@ -96,6 +102,14 @@ class MasterEngine {
   // not sent. Any thread (calls may overlap each other and status()), but not concurrently with
   // start() or stop(); not for the haptic loop.
   uint32_t sendCameraControl(net::CameraControlMsg control);
+
+  // Engages (true) or clears (false) the slave's latched e-stop: engaged, the slave holds the
+  // arm and refuses every command until a clear. The haptic loop stops commanding at once and,
+  // once cleared, re-anchors to the pose the slave reports (no jump). The request is sent now
+  // and with every heartbeat until the slave's safety state agrees; status().estop_engaged is
+  // the slave's word. Returns the request id. Any thread (as sendCameraControl); not for the
+  // haptic loop.
+  uint32_t requestEStop(bool engage);
 
   // Before start(): the render stage hands camera frames to display() instead of composing them
   // headless (the operator window does this). Throws tele::Error after start().

@@ -2,17 +2,21 @@
 // master the moment they are sensed.
 //
 // Threads (created by start(), joined by stop()):
-//   control  periodic at slave.control_rate_hz (SCHED_FIFO): steps the arm, takes the newest
-//            command from the receive ring and hands it to the arm, samples the FTS at its rate
-//            and sends each sample at once; reports each motion's start and end (and, for a
-//            command that asks, an outcome without motion) and the arm's state at
-//            sync.arm_state_hz; real-time safe after start.
+//   control  periodic at slave.control_rate_hz (SCHED_FIFO): steps the arm, checks the safety
+//            limits (the watchdog, the e-stop, measured speeds, the workspace, the contact
+//            force: docs/safety.md), takes the newest command from the receive ring and hands it
+//            to the arm unless a limit refuses it, samples the FTS at its rate and sends each
+//            sample at once; reports each motion's start and end (and, for a command that asks,
+//            an outcome without motion) and the arm's state at sync.arm_state_hz; real-time safe
+//            after start.
 //   net-rx   Asio on the control and video sockets: decodes and validates every datagram,
 //            pushes commands (in order only) into the SPSC ring, answers clock pings at once,
-//            learns the master's addresses, queues camera controls, sends heartbeats carrying
-//            the hand pose and the camera state.
+//            learns the master's addresses, queues camera controls, latches and clears the
+//            e-stop (answering at once), sends heartbeats carrying the hand pose, the camera
+//            state and the safety state.
 //   camera   periodic at video.fps (SCHED_OTHER by default): applies camera controls,
 //            captures, encodes (TurboJPEG) and sends the frame as fragments on the video socket.
+//   rt-log   drains the control thread's lock-free log ring (safety events).
 // slave.threading.mode = "single" runs all three in the control thread's tick, in that order
 // (receive, control, camera when a frame is due): the paper's single-thread method.
 //
@@ -33,12 +37,20 @@
 namespace tele {
 
 struct SlaveStatus {
-  std::string link_state;
+  std::string link_state;  // "connecting", "up", "down" (the master's datagrams)
   uint64_t commands_received = 0;
   uint64_t ft_samples_sent = 0;
   double force_N = 0.0;  // magnitude of the newest sensed force (tared)
   bool moving = false;
-  uint64_t rejected = 0;  // datagrams refused, all reasons
+  uint64_t rejected = 0;           // datagrams refused, all reasons
+  uint64_t auth_rejected = 0;      // datagrams that did not authenticate (both channels)
+  uint64_t replay_rejected = 0;    // authentic datagrams seen before or out of the window
+  Pose X_base_hand;                // the hand's pose at the newest control tick
+  uint64_t watchdog_stops = 0;     // link losses the watchdog held the arm for
+  uint64_t watchdog_resumes = 0;   // link returns after those
+  bool estop_engaged = false;      // the latched e-stop
+  uint64_t safety_stops = 0;       // the arm held for safety, every reason
+  std::string last_stop = "none";  // why it was last held (net::safetyStopName)
 };
 
 class SlaveEngine {

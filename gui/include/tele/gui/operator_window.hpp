@@ -14,6 +14,8 @@
 //   right drag          orbits the view; ctrl + wheel zooms it
 //   space (held)        clutch: the stylus moves, the arm stays (re-indexing)
 //   G                   toggles the gripper
+// With either device: E (or the red E-STOP button, status panel) engages the slave's latched
+// e-stop, shift+E (or Clear e-stop) clears it; the panel shows its state as the slave reports it.
 //
 //   tele::gui::OperatorWindow w(engine, profile, &stylus, {});
 //   while (w.frame()) { if (status_due) w.setStatus(engine.status()); }
@@ -90,8 +92,8 @@ class OperatorWindow {
   [[nodiscard]] const std::vector<uint8_t>& capture() const noexcept { return capture_; }
 
   [[nodiscard]] const WindowLayout& layout() const noexcept { return layout_; }
-  // The window's position on the screen, and where the last frame drew the camera button
-  // `label` (empty when it did not), for synthetic input.
+  // The window's position on the screen, and where the last frame drew the camera or e-stop
+  // button `label` ("E-STOP", "Clear e-stop"; empty when it did not), for synthetic input.
   void screenPosition(int& x, int& y) const;
   [[nodiscard]] Rect buttonRect(const std::string& label) const;
   // The camera frame the last frame() showed (null before the first), unchanged until the next.

@@ -17,6 +17,7 @@
 #include <array>
 #include <asio/io_context.hpp>
 #include <asio/ip/udp.hpp>
+#include <asio/steady_timer.hpp>
 #include <atomic>
 #include <cstdint>
 #include <functional>
@@ -24,6 +25,8 @@
 #include <string>
 
 namespace tele::net {
+
+class SecureSession;
 
 // An IPv4/IPv6 socket address that can live in a Mailbox (trivially copyable).
 struct PeerAddress {
@@ -51,13 +54,20 @@ class UdpChannel {
   // address when the socket cannot be opened or bound.
   UdpChannel(asio::io_context& io, const std::string& host, uint16_t port, std::string what);
 
+  // Secures the channel (call before startReceiving): every datagram sent is sealed, every one
+  // received is opened, and only authentic, fresh tele datagrams reach the handler; handshake
+  // replies go back to their sender. With `initiate_to` (the initiator's peer) a Hello goes
+  // there whenever one is due (checked every 10 ms). `session` must outlive the channel.
+  void secure(SecureSession& session, const PeerAddress& initiate_to = {});
+
   // Starts the receive loop; `handler` runs on the io_context's thread.
   void startReceiving(Handler handler);
   // Cancels the receive loop and closes the socket. Not real-time.
   void close();
 
-  // Sends one datagram without blocking. False when the kernel refused it (buffer full, no
-  // route); counted in sendFailures(). Real-time safe; safe from any thread.
+  // Sends one datagram without blocking, sealed when the channel is secure. False when the
+  // kernel refused it (buffer full, no route; counted in sendFailures()) or, secure, while no
+  // session is established (counted by the session). Real-time safe; safe from any thread.
   bool sendTo(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept;
 
   [[nodiscard]] uint16_t localPort() const;
@@ -68,6 +78,8 @@ class UdpChannel {
 
  private:
   void receiveNext();
+  void helloTick();
+  bool sendRaw(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept;
 
   std::string what_;
   asio::ip::udp::socket socket_;
@@ -75,6 +87,10 @@ class UdpChannel {
   asio::ip::udp::endpoint from_;
   std::array<uint8_t, 65536> buf_{};
   Handler handler_;
+  SecureSession* session_ = nullptr;
+  PeerAddress initiate_to_;
+  asio::steady_timer hello_timer_;
+  std::array<uint8_t, 65536> opened_{};
   std::atomic<uint64_t> send_failures_{0};
 };
 

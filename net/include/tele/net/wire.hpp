@@ -1,14 +1,15 @@
 // The tele wire protocol, version 1: explicit little-endian binary messages in UDP datagrams.
 //
 // Every datagram is one message: a 24-byte header, then a payload whose size is fixed per type,
-// except kVideoFragment: a fixed 32-byte fragment header followed by the fragment's bytes.
+// except kVideoFragment: a fixed 32-byte fragment header followed by the fragment's bytes. On a
+// secured link each datagram travels sealed inside the security layer's (secure_session.hpp).
 // Reserved bytes are written as zero and rejected (kBadFlags) when they are not.
 //
 //   offset size  field
 //        0    4  magic 'T','E','L','E'
 //        4    1  protocol version (1)
 //        5    1  message type (MsgType)
-//        6    2  flags (0 in version 1; reserved for authentication and encryption)
+//        6    2  flags (0 in version 1)
 //        8    4  sequence number, per sender and channel
 //       12    2  payload length in bytes
 //       14    2  reserved (0)
@@ -49,6 +50,28 @@
 //
 // kClockPing payload (16 bytes): ping id u32, 4 reserved (0), t1 int64.
 // kClockPong payload (32 bytes): ping id u32, 4 reserved (0), t1, t2, t3 int64 (t3 >= t2).
+//
+// kEStop payload (8 bytes, master -> slave, on the control socket): engages or clears the
+// slave's latched emergency stop. Engaged, the slave holds the arm and refuses every command
+// until a clear arrives; a clear older (header sender timestamp) than the newest engage of the
+// same master is ignored, so that a delayed clear cannot release a newer stop. The master
+// repeats its request with its heartbeats until the slave's kSafetyState agrees:
+//
+//   offset size  field
+//        0    1  action (EStopAction, 1..2)
+//        1    3  reserved (0)
+//        4    4  request id (any value; echoed as kSafetyState's last e-stop request)
+//
+// kSafetyState payload (16 bytes, slave -> master, on the control socket): the slave's safety
+// state, sent with every heartbeat and at once when the e-stop changes:
+//
+//   offset size  field
+//        0    1  e-stop engaged (0 or 1)
+//        1    1  last stop (SafetyStop, 0..6): why the slave last held the arm
+//        2    2  reserved (0)
+//        4    4  request id of the last kEStop applied (0: none yet)
+//        8    4  stops: times the slave held the arm for safety (every reason; wraps)
+//       12    4  refused: commands refused for safety (e-stop, workspace, contact; wraps)
 //
 // kVideoFragment payload (a slice of one encoded camera frame, slave -> master, on its own
 // socket; see video_fragmenter.hpp and frame_reassembly.hpp):
@@ -150,13 +173,16 @@ namespace tele::net {
 inline constexpr uint32_t kMagic = 0x454C4554;  // "TELE" in little-endian byte order
 inline constexpr uint8_t kProtocolVersion = 1;
 inline constexpr size_t kHeaderSize = 24;
-// Largest datagram we send or accept: an Ethernet MTU minus IPv4 and UDP headers.
-inline constexpr size_t kMaxDatagram = 1472;
+// Largest datagram on the network: an Ethernet MTU minus IPv4 and UDP headers.
+inline constexpr size_t kMaxLinkDatagram = 1472;
+// Largest tele datagram we send or accept: room is left for the 40 bytes the security layer
+// adds around it (secure_session.hpp).
+inline constexpr size_t kMaxDatagram = kMaxLinkDatagram - 40;
 // Largest hand position accepted in a command (m from the base); beyond is an attack or a bug.
 inline constexpr double kMaxCommandRange_m = 5.0;
 // Size of the fixed part of a kVideoFragment payload; the fragment's bytes follow it.
 inline constexpr size_t kVideoFragmentFixedSize = 32;
-// Most frame bytes one kVideoFragment datagram can carry (1416).
+// Most frame bytes one kVideoFragment datagram can carry (1376).
 inline constexpr size_t kMaxVideoFragmentData =
     kMaxDatagram - kHeaderSize - kVideoFragmentFixedSize;
 // Largest encoded video frame the protocol describes (16 MiB); larger frame_bytes are rejected.
@@ -173,6 +199,9 @@ inline constexpr float kMaxCameraFps = 1000.0f;
 // Payload sizes of the synchronisation messages (bytes).
 inline constexpr size_t kMotionReportSize = 204;
 inline constexpr size_t kArmStateSize = 120;
+// Payload sizes of the safety messages (bytes).
+inline constexpr size_t kEStopSize = 8;
+inline constexpr size_t kSafetyStateSize = 16;
 // Longest (re)plan distance a MotionReportMsg may report (mm); far beyond any arm's reach.
 inline constexpr double kMaxMotionDistance_mm = 1e4;
 // Largest |joint angle| an ArmStateMsg may report (rad): two turns either way.
@@ -184,6 +213,8 @@ enum class MsgType : uint8_t {
   kHeartbeat = 3,       // both ways: liveness and role
   kClockPing = 4,       // master -> slave: clock-sync request (t1)
   kClockPong = 5,       // slave -> master: clock-sync reply (t1, t2, t3)
+  kEStop = 6,           // master -> slave: engage or clear the latched emergency stop
+  kSafetyState = 7,     // slave -> master: e-stop state, the last safety stop, counts
   kVideoFragment = 16,  // slave -> master: a slice of one encoded camera frame
   kCameraControl = 17,  // master -> slave: one camera control (zoom, pan/tilt, follow-hand)
   kCameraState = 18,    // slave -> master: what the camera is doing now
@@ -328,10 +359,46 @@ struct ArmStateMsg {
   bool moving = false;
 };
 
+// What a kEStop asks of the slave.
+enum class EStopAction : uint8_t {
+  kEngage = 1,  // hold the arm and refuse every command until cleared (latched)
+  kClear = 2,   // release the latch: commands are obeyed again
+};
+
+// Engage or clear the slave's e-stop, master -> slave.
+struct EStopMsg {
+  EStopAction action = EStopAction::kEngage;
+  uint32_t request_id = 0;  // any value; echoed as SafetyStateMsg::last_estop_id once applied
+};
+
+// Why the slave last held the arm for safety (SafetyStateMsg::last_stop).
+enum class SafetyStop : uint8_t {
+  kNone = 0,
+  kWatchdog = 1,    // nothing valid from the master for safety.link_timeout_ms
+  kEStop = 2,       // the e-stop was engaged
+  kWorkspace = 3,   // the hand was found outside the workspace box
+  kHandSpeed = 4,   // the hand moved faster than safety.max_hand_speed_m_per_s
+  kJointSpeed = 5,  // a joint moved faster than safety.max_joint_speed_rad_per_s
+  kContact = 6,     // the contact force passed safety.contact_stop_N
+};
+
+// The slave's safety state, slave -> master.
+struct SafetyStateMsg {
+  bool estop_engaged = false;
+  SafetyStop last_stop = SafetyStop::kNone;
+  uint32_t last_estop_id = 0;  // request id of the newest EStopMsg applied (0: none)
+  uint32_t stops = 0;          // times the arm was held for safety, every reason (wraps)
+  uint32_t refused = 0;        // commands refused for safety (wraps)
+};
+
+// Stable snake_case name of a safety stop reason, as used in metrics ("none", "watchdog",
+// "estop", "workspace", "hand_speed", "joint_speed", "contact"). Real-time safe.
+const char* safetyStopName(SafetyStop s) noexcept;
+
 // New alternatives are appended, so that the index of each existing one stays.
-using Payload =
-    std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
-                 VideoFragmentMsg, CameraControlMsg, CameraStateMsg, MotionReportMsg, ArmStateMsg>;
+using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
+                             VideoFragmentMsg, CameraControlMsg, CameraStateMsg, MotionReportMsg,
+                             ArmStateMsg, EStopMsg, SafetyStateMsg>;
 
 struct Message {
   Header header;

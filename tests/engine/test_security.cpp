@@ -1,0 +1,152 @@
+// The secured link between the engines under attack: forged, modified and replayed datagrams
+// injected from the path between them are all rejected, and none is acted on.
+#include <doctest/doctest.h>
+
+#include <asio/io_context.hpp>
+#include <cstring>
+#include <mutex>
+#include <random>
+#include <thread>
+#include <vector>
+
+#include "tele/config/profile.hpp"
+#include "tele/engine/master_engine.hpp"
+#include "tele/engine/sim_setup.hpp"
+#include "tele/engine/slave_engine.hpp"
+#include "tele/net/secure_session.hpp"
+#include "tele/net/udp_channel.hpp"
+#include "test_keys.hpp"
+#include "wait_for.hpp"
+
+using namespace tele;
+using tele::test::waitFor;
+
+namespace {
+
+// A man in the middle: relays between the master and the slave (the master's link.master_port
+// points here), keeps copies of what the master sent, and injects datagrams of its own from
+// the very address the slave knows the master by.
+class Tap {
+ public:
+  explicit Tap(uint16_t slave_port)
+      : channel_(io_, "127.0.0.1", 0, "tap"),
+        slave_(net::resolvePeer("127.0.0.1", slave_port, "slave")) {
+    channel_.startReceiving(
+        [this](std::span<const uint8_t> d, const net::PeerAddress& from, int64_t) {
+          if (from == slave_) {
+            std::lock_guard lock(mu_);
+            if (master_.valid()) channel_.sendTo(d, master_);
+            return;
+          }
+          std::lock_guard lock(mu_);
+          master_ = from;
+          // Sealed data (not the handshake) is what an attacker would replay.
+          if (d.size() > net::kSealOverhead && d[4] == 3 && recorded_.size() < 4096) {
+            recorded_.emplace_back(d.begin(), d.end());
+          }
+          channel_.sendTo(d, slave_);
+        });
+    thread_ = std::thread([this] { io_.run(); });
+  }
+  ~Tap() {
+    io_.stop();
+    thread_.join();
+  }
+  [[nodiscard]] uint16_t port() const { return channel_.localPort(); }
+  std::vector<std::vector<uint8_t>> recorded() {
+    std::lock_guard lock(mu_);
+    return recorded_;
+  }
+  bool inject(std::span<const uint8_t> d) { return channel_.sendTo(d, slave_); }
+
+ private:
+  asio::io_context io_;
+  net::UdpChannel channel_;
+  net::PeerAddress slave_, master_;
+  std::mutex mu_;
+  std::vector<std::vector<uint8_t>> recorded_;
+  std::thread thread_;
+};
+
+}  // namespace
+
+TEST_CASE("of 120000 forged, modified and replayed datagrams none is acted on") {
+  Profile p =
+      loadProfile("default", {"link.enabled=true", "link.host=127.0.0.1",
+                              "net.slave_control_port=0", "video.enabled=false",
+                              "realtime.lock_memory=false", "security.key_dir=" + test::keyDir()});
+  SimSlaveDevices slave_dev(p);
+  SlaveEngine slave(p, slave_dev.mirrored, slave_dev.fts, nullptr);
+  slave.start();
+  Tap tap(slave.controlPort());
+  p.link.master_port = tap.port();
+  SimMasterDevices master_dev(p);
+  MasterEngine master(p, master_dev.op);
+  master_dev.op.watch(&master.operatorView());
+  master.start();
+
+  // The session is up and commands flow through the tap.
+  REQUIRE(waitFor([&] { return slave.status().commands_received > 500; }, 15.0));
+  const auto recorded = tap.recorded();
+  REQUIRE(recorded.size() > 100);
+
+  std::mt19937_64 rng(7);
+  uint64_t injected = 0, replayed = 0, modified = 0, forged = 0;
+  constexpr uint64_t kTotal = 120000;
+  while (injected < kTotal) {
+    // In bursts, so the slave's socket buffer never overflows (every datagram is counted).
+    for (int i = 0; i < 300 && injected < kTotal; ++i) {
+      std::vector<uint8_t> d = recorded[rng() % recorded.size()];
+      switch (injected % 3) {
+        case 0: ++replayed; break;
+        case 1: {
+          // One bit anywhere: header, session, counter, ciphertext or tag.
+          const size_t bit = rng() % (d.size() * 8);
+          d[bit / 8] ^= static_cast<uint8_t>(1u << (bit % 8));
+          ++modified;
+          break;
+        }
+        default: {
+          // A datagram of the right shape for the live session with a fresh counter, but with
+          // no key behind it.
+          const uint64_t counter = rng();
+          std::memcpy(d.data() + 16, &counter, 8);
+          for (size_t k = net::kSecureHeaderSize; k < d.size(); ++k) {
+            d[k] = static_cast<uint8_t>(rng());
+          }
+          ++forged;
+          break;
+        }
+      }
+      if (tap.inject(d)) ++injected;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  // Every injected datagram is counted as rejected before the run ends.
+  REQUIRE(waitFor(
+      [&] {
+        const SlaveStatus st = slave.status();
+        return st.auth_rejected + st.replay_rejected >= injected;
+      },
+      20.0));
+  master.stop();
+  slave.stop();
+  const auto sm = slave.metrics();
+  const auto mm = master.metrics();
+  MESSAGE("injected: replayed " << replayed << ", modified " << modified << ", forged " << forged
+                                << "; slave auth_rejected " << sm["auth_rejected"]
+                                << ", replay_rejected " << sm["replay_rejected"]);
+  CHECK(injected == kTotal);
+  CHECK(sm["auth_rejected"].get<uint64_t>() + sm["replay_rejected"].get<uint64_t>() == injected);
+  // Replays are known as replays; nothing modified or forged passed as one.
+  CHECK(sm["replay_rejected"].get<uint64_t>() >= replayed);
+  CHECK(sm["auth_rejected"].get<uint64_t>() >= forged);
+  // None acted on: the slave took no more commands than the master sent, and nothing rejected
+  // ever reached the decoder.
+  CHECK(sm["commands_received"].get<uint64_t>() <= mm["commands_sent"].get<uint64_t>());
+  CHECK(sm["rejected"]["total"] == 0);
+  CHECK(sm["security"]["control"]["sessions"] == 1);
+  // The operator's session carried on throughout.
+  CHECK(mm["ft_samples_received"].get<uint64_t>() > 1000);
+  CHECK(mm["auth_rejected"] == 0);
+}
