@@ -37,7 +37,11 @@ void readCommands(tele::MasterEngine& engine, const std::stop_token& stop, bool 
   while (!stop.stop_requested()) {
     pollfd fd{STDIN_FILENO, POLLIN, 0};
     if (poll(&fd, 1, 200) <= 0) continue;
-    if (tty && !terminalIsOurs()) continue;  // moved to the background meanwhile
+    if (tty && !terminalIsOurs()) {
+      // Moved to the background meanwhile: the input waits for the foreground.
+      std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      continue;
+    }
     const ssize_t n = read(STDIN_FILENO, buf, sizeof buf);
     if (n <= 0) return;  // end of input or error
     pending.append(buf, static_cast<size_t>(n));

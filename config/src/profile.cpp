@@ -641,6 +641,17 @@ void validate(const Profile& p, const std::string& where) {
                         " is not below " + showDouble(p.safety.workspace_max_m[i]) + ")");
     }
   }
+  // Heartbeats keep the watchdog quiet while no command flows (not anchored, e-stop).
+  if (!(p.net.heartbeat_ms < p.safety.link_timeout_ms)) {
+    throw ConfigError(
+        where + ": key 'net.heartbeat_ms' = " + showDouble(p.net.heartbeat_ms) +
+        " must be below safety.link_timeout_ms = " + showDouble(p.safety.link_timeout_ms));
+  }
+  if (!(p.safety.ft_stale_ms * p.fts.rate_hz > 1000.0)) {
+    throw ConfigError(
+        where + ": key 'safety.ft_stale_ms' = " + showDouble(p.safety.ft_stale_ms) +
+        " must exceed the FT sample period (fts.rate_hz = " + showDouble(p.fts.rate_hz) + ")");
+  }
   if (p.video.width % 2 != 0 || p.video.height % 2 != 0) {
     throw ConfigError(where + ": keys 'video.width' and 'video.height' must be even (" +
                       std::to_string(p.video.width) + "x" + std::to_string(p.video.height) + ")");

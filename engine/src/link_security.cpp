@@ -10,8 +10,8 @@ namespace tele::detail {
 
 namespace {
 // How long the master waits in silence before it opens a fresh session: twice the link
-// timeout (a slave that restarted, or a link that was down), at least 200 ms. The video channel
-// may go quiet for a frame period or more, so it waits at least a second.
+// timeout (a slave that restarted, or a link that was down), at least 200 ms; on the video
+// channel, which may be quiet for a frame period, at least a second and 2.5 frame periods.
 constexpr double kMinRekeyMs = 200.0, kMinVideoRekeyMs = 1000.0;
 }  // namespace
 
@@ -36,9 +36,10 @@ LinkSecurity::LinkSecurity(const Profile& p, net::Role side) : side_(side) {
   const net::PublicKey peer = net::readPublicKeyFile(dir + (master ? "slave.pub" : "master.pub"));
   const auto role = master ? net::SecureRole::kInitiator : net::SecureRole::kResponder;
   const double rekey_ms = std::max(2.0 * p.safety.link_timeout_ms, kMinRekeyMs);
-  control_ = std::make_unique<net::SecureSession>(role, self, peer, rekey_ms);
-  video_ =
-      std::make_unique<net::SecureSession>(role, self, peer, std::max(rekey_ms, kMinVideoRekeyMs));
+  control_ = std::make_unique<net::SecureSession>(role, self, peer, rekey_ms, 0);
+  const double video_rekey_ms =
+      std::max({rekey_ms, kMinVideoRekeyMs, p.video.fps > 0 ? 2500.0 / p.video.fps : 0.0});
+  video_ = std::make_unique<net::SecureSession>(role, self, peer, video_rekey_ms, 1);
 }
 
 net::SecureSession* LinkSecurity::session(Channel which) const noexcept {

@@ -110,6 +110,16 @@ struct MasterEngine::Impl {
       rtlog.warn("link down: nothing from the slave for {:.1f} ms; re-anchoring when it is back",
                  nsToMs(now - link.lastNs()));
     }
+    // The slave's watchdog held the arm, though we may never have seen the link go (only our
+    // datagrams were lost): while it guards its resume, the anchor follows the hand it reports,
+    // so that the commands it gets once it hears us again start from where the arm is held.
+    const bool guard = slave_resume_guard.load(std::memory_order_relaxed);
+    if (guard && !guarded) bump(slave_resume_guards);
+    guarded = guard;
+    if (guard && anchored && slave_hand.version() != anchored_version) {
+      anchored = false;
+      anchor_version = anchored_version;
+    }
     // The e-stop (asked for here, or reported engaged by the slave) sends nothing: the anchor
     // goes too, so that once it is cleared the arm is not sent to where the stylus went.
     const bool estop = estop_requested.load(std::memory_order_relaxed) ||
@@ -121,6 +131,7 @@ struct MasterEngine::Impl {
     // The mapping anchors to the hand pose the slave reports, so the arm never jumps.
     if (!anchored && !estop && slave_hand.version() != anchor_version) {
       Pose hand;
+      anchored_version = slave_hand.version();
       if (slave_hand.read(hand)) {
         mapping.reanchor(hand);
         gate.reset(hand);
@@ -320,6 +331,7 @@ struct MasterEngine::Impl {
     } else if (const auto* ss = std::get_if<net::SafetyStateMsg>(&m.payload)) {
       safety_state.write(*ss);
       estop_reported.store(ss->estop_engaged, std::memory_order_relaxed);
+      slave_resume_guard.store(ss->resume_guard, std::memory_order_relaxed);
     } else {
       bump(wrong_direction);
     }
@@ -464,7 +476,9 @@ struct MasterEngine::Impl {
   ForceMapping fmap;
   PhaseAligner aligner;
   bool anchored = false;
-  uint64_t anchor_version = 0;  // slave_hand version the anchor waits to change from
+  uint64_t anchor_version = 0;    // slave_hand version the anchor waits to change from
+  uint64_t anchored_version = 0;  // slave_hand version the current anchor was taken at
+  bool guarded = false;           // the slave's resume guard, as last seen by the haptic loop
   bool have_sample = false;
   FtArrival newest;
   uint32_t command_seq = 0;
@@ -476,8 +490,10 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> ft_unsynced{0};
   std::atomic<uint64_t> ft_stale_fades{0};
   std::atomic<uint64_t> reanchors{0};
-  bool fading = false;             // a stale sample's force is fading out
-  int64_t stale_at_ns = 0;         // when the newest sample went stale
+  std::atomic<bool> slave_resume_guard{false};   // the slave's word, from its safety state
+  std::atomic<uint64_t> slave_resume_guards{0};  // times the haptic loop saw the guard go up
+  bool fading = false;                           // a stale sample's force is fading out
+  int64_t stale_at_ns = 0;                       // when the newest sample went stale
   double fade_rate_N_per_s = 0.0;  // the fade's minimum rate (kFtFadeS from its start)
   Histogram fade_ns;               // stale to zero force written
   // Ticks since the force was last clamped, and rate-limited (saturating at kLogQuietTicks).
@@ -772,6 +788,7 @@ nlohmann::json MasterEngine::metrics() const {
        {{"ft_stale_fades", m.ft_stale_fades.load()},
         {"fade_ms", histogramJson(m.fade_ns.snapshot(), 1e6)},
         {"reanchors", m.reanchors.load()},
+        {"slave_resume_guards", m.slave_resume_guards.load()},
         {"ft_stale_ms", m.p.safety.ft_stale_ms},
         {"link_timeout_ms", m.p.safety.link_timeout_ms}}},
       {"commands_sent", m.commands_sent.load()},

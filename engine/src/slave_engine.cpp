@@ -46,6 +46,8 @@ struct MotionTrack {
 
 // The arm came to rest this close to its target: arrived; farther: stopped short.
 constexpr double kArrivedTolerance_m = 1e-3;
+// After a watchdog stop, the first command obeyed must be this close to the held hand.
+constexpr double kResumeTolerance_m = 5e-3;
 // A measured hand this far outside the workspace box is held (commands outside are refused
 // exactly at the box).
 constexpr double kWorkspaceTolerance_m = 1e-3;
@@ -186,6 +188,7 @@ struct SlaveEngine::Impl {
       bump(watchdog_stops);
       safetyStop(net::SafetyStop::kWatchdog, now);
       held_p = arm.state().X_base_hand.p;
+      resume_guard.store(true, std::memory_order_relaxed);
       rtlog.warn("watchdog: nothing valid from the master for {:.1f} ms: arm held",
                  nsToMs(now - last));
     } else if (!down && watchdog_stopped) {
@@ -285,6 +288,7 @@ struct SlaveEngine::Impl {
     m.last_estop_id = last_estop_id.load(std::memory_order_relaxed);
     m.stops = static_cast<uint32_t>(safety_stops.load(std::memory_order_relaxed));
     m.refused = static_cast<uint32_t>(safety_refused.load(std::memory_order_relaxed));
+    m.resume_guard = resume_guard.load(std::memory_order_relaxed);
     return m;
   }
 
@@ -295,6 +299,15 @@ struct SlaveEngine::Impl {
   void applyCommand(const CommandArrival& c, int64_t now) noexcept {
     const Pose before = arm.state().X_base_hand;
     const bool wants_report = (c.cmd.flags & net::kCommandReportResult) != 0;
+    // After the watchdog let go, only a target near where the arm was held moves it: a master
+    // that never saw the link go (master-to-slave loss only) may still be where its stylus
+    // wandered, until it learns of the stop and re-anchors to the held pose.
+    if (resume_pending && (c.cmd.X_base_hand.p - held_p).norm() > kResumeTolerance_m) {
+      bump(watchdog_resume_refused);
+      bump(safety_refused);
+      refuseCommand(c, now, wants_report);
+      return;
+    }
     // The safety limits first: a refused target never reaches the arm. The first refusal of a
     // run of them is logged.
     if (std::atomic<uint64_t>* refused = safetyRefusal(c.cmd.X_base_hand)) {
@@ -319,6 +332,7 @@ struct SlaveEngine::Impl {
     // held (the master re-anchors, so this stays small: no jump).
     if (resume_pending) {
       resume_pending = false;
+      resume_guard.store(false, std::memory_order_relaxed);
       resume_offset_um.record(std::llround((c.cmd.X_base_hand.p - held_p).norm() * 1e6));
     }
     switch (result) {
@@ -631,7 +645,9 @@ struct SlaveEngine::Impl {
   // Control-thread safety state.
   bool watchdog_stopped = false;
   bool resume_pending = false;  // the watchdog let go; the next command's offset is recorded
-  Vec3 held_p = Vec3::Zero();   // where the watchdog held the hand
+  // From a watchdog stop until a command near the held hand is obeyed (kSafetyState).
+  std::atomic<bool> resume_guard{false};
+  Vec3 held_p = Vec3::Zero();  // where the watchdog held the hand
   bool estop_held = false;
   uint64_t estop_engages_seen = 0;
   bool contact_stopped = false;
@@ -645,6 +661,7 @@ struct SlaveEngine::Impl {
   Histogram resume_offset_um;   // first command after a resume from where the arm was held
   std::atomic<uint64_t> watchdog_stops{0};
   std::atomic<uint64_t> watchdog_resumes{0};
+  std::atomic<uint64_t> watchdog_resume_refused{0};  // too far from the held pose after a resume
   std::atomic<uint64_t> workspace_refused{0};
   std::atomic<uint64_t> workspace_stops{0};
   std::atomic<uint64_t> hand_speed_stops{0};
@@ -877,6 +894,7 @@ nlohmann::json SlaveEngine::metrics() const {
       {"watchdog",
        {{"stops", s.watchdog_stops.load()},
         {"resumes", s.watchdog_resumes.load()},
+        {"resume_refused", s.watchdog_resume_refused.load()},
         {"stop_delay_ms", histogramJson(s.watchdog_delay_ns.snapshot(), 1e6)},
         {"commands_stale", s.commands_stale.load()},
         {"resume_offset_mm", histogramJson(s.resume_offset_um.snapshot(), 1e3)},

@@ -145,7 +145,6 @@ struct OperatorWindow::Impl {
   uint64_t frames = 0;
   uint64_t video_frames_shown = 0;
   uint64_t camera_clicks = 0;
-  bool estop_wanted = false;  // what this window last asked of the e-stop
   uint64_t estop_engage_requests = 0;
   uint64_t estop_clear_requests = 0;
   std::map<std::string, Rect> button_rects;  // where each camera button was drawn last
@@ -369,16 +368,16 @@ void OperatorWindow::Impl::estopControls() {
     (io.KeyShift ? clear : engage) = true;
   }
   if (engage) {
-    estop_wanted = true;
     ++estop_engage_requests;
     (void)engine.requestEStop(true);
   } else if (clear) {
-    estop_wanted = false;
     ++estop_clear_requests;
     (void)engine.requestEStop(false);
   }
-  // The slave's word once it has spoken; until then what was asked.
+  // The slave's word once it has spoken; until then what was asked (here, or on tele-master's
+  // terminal: the engine's standing request).
   ImGui::SameLine();
+  const bool estop_wanted = engage || (!clear && have_status && status.estop_requested);
   const bool engaged = have_status && status.safety_valid && status.estop_engaged;
   if (engaged) {
     ImGui::TextColored(stateColour(false),

@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 
 #include <algorithm>
+#include <cerrno>
 #include <chrono>
 #include <cstring>
 #include <filesystem>
@@ -55,30 +56,38 @@ void writeOuterHeader(uint8_t* p, uint8_t kind) noexcept {
   p[5] = p[6] = p[7] = 0;
 }
 
-// Signature over a context string and the message's first `n` bytes (plus, for a Reply, the
-// bytes it answers are inside those n).
+// What a Hello or Reply signature covers: the context string, the channel, and the message's
+// first `n` bytes (a Reply's include the Hello key it answers). The channel binds a handshake to
+// its socket pair: a Hello of the video channel is no Hello on the control channel.
 template <size_t N>
-void sign(const char (&context)[N], const uint8_t* msg, size_t n, uint8_t* sig,
+std::array<uint8_t, N + 1 + kReplySigned> signedBytes(const char (&context)[N], uint8_t channel,
+                                                      const uint8_t* msg, size_t n) noexcept {
+  std::array<uint8_t, N + 1 + kReplySigned> m{};
+  std::memcpy(m.data(), context, N);
+  m[N] = channel;
+  std::memcpy(m.data() + N + 1, msg, n);
+  return m;
+}
+
+template <size_t N>
+void sign(const char (&context)[N], uint8_t channel, const uint8_t* msg, size_t n, uint8_t* sig,
           const IdentityKeys& self) noexcept {
-  std::array<uint8_t, N + kReplySigned> m{};
-  std::memcpy(m.data(), context, N);
-  std::memcpy(m.data() + N, msg, n);
-  crypto_sign_detached(sig, nullptr, m.data(), N + n, self.secret_key.data());
+  const auto m = signedBytes(context, channel, msg, n);
+  crypto_sign_detached(sig, nullptr, m.data(), N + 1 + n, self.secret_key.data());
 }
 
 template <size_t N>
-bool verify(const char (&context)[N], const uint8_t* msg, size_t n, const uint8_t* sig,
-            const PublicKey& peer) noexcept {
-  std::array<uint8_t, N + kReplySigned> m{};
-  std::memcpy(m.data(), context, N);
-  std::memcpy(m.data() + N, msg, n);
-  return crypto_sign_verify_detached(sig, m.data(), N + n, peer.data()) == 0;
+bool verify(const char (&context)[N], uint8_t channel, const uint8_t* msg, size_t n,
+            const uint8_t* sig, const PublicKey& peer) noexcept {
+  const auto m = signedBytes(context, channel, msg, n);
+  return crypto_sign_verify_detached(sig, m.data(), N + 1 + n, peer.data()) == 0;
 }
 
-uint64_t sessionId(const uint8_t* init_eph, const uint8_t* resp_eph) noexcept {
-  std::array<uint8_t, 64> both{};
+uint64_t sessionId(const uint8_t* init_eph, const uint8_t* resp_eph, uint8_t channel) noexcept {
+  std::array<uint8_t, 65> both{};
   std::memcpy(both.data(), init_eph, 32);
   std::memcpy(both.data() + 32, resp_eph, 32);
+  both[64] = channel;
   std::array<uint8_t, 8> h{};
   crypto_generichash(h.data(), h.size(), both.data(), both.size(), nullptr, 0);
   const uint64_t sid = getU64(h.data());
@@ -100,13 +109,19 @@ std::array<uint8_t, N> readKeyLine(const std::string& path, const char* tag, boo
     throw ConfigError("key file " + path + ": " + std::strerror(errno));
   }
   if (!S_ISREG(st.st_mode)) throw ConfigError("key file " + path + " is not a regular file");
+  std::ostringstream mode;
+  mode << std::oct << (st.st_mode & 0777);
   if (secret && (st.st_mode & 077) != 0) {
-    std::ostringstream mode;
-    mode << std::oct << (st.st_mode & 0777);
     throw ConfigError("secret key file " + path + " is accessible by group or others (mode 0" +
                       mode.str() + "): chmod 600 " + path);
   }
+  // Whoever can write the peer's public key can pin their own.
+  if (!secret && (st.st_mode & 022) != 0) {
+    throw ConfigError("public key file " + path + " is writable by group or others (mode 0" +
+                      mode.str() + "): chmod 644 " + path);
+  }
   std::ifstream in(path);
+  if (!in) throw ConfigError("key file " + path + ": " + std::strerror(errno));
   std::string word, hex, extra;
   if (!(in >> word >> hex) || (in >> extra) || word != tag || hex.size() != 2 * N) {
     throw ConfigError("key file " + path + " is not a " + (secret ? "secret" : "public") +
@@ -165,17 +180,23 @@ PublicKey readPublicKeyFile(const std::string& path) {
 
 void writeKeyDir(const std::string& dir) {
   std::error_code ec;
-  std::filesystem::create_directories(dir, ec);
+  // A directory made here is the owner's only; one that exists keeps its mode.
+  if (std::filesystem::create_directories(dir, ec) && ::chmod(dir.c_str(), 0700) != 0) {
+    throw Error("cannot chmod key directory " + dir);
+  }
   if (ec) throw Error("cannot create key directory " + dir + ": " + ec.message());
-  ::chmod(dir.c_str(), 0700);
   for (const char* side : {"master", "slave"}) writeIdentity(dir, side, generateIdentity());
 }
 
 // ---- session -----------------------------------------------------------------------------------
 
 SecureSession::SecureSession(SecureRole role, const IdentityKeys& self, const PublicKey& peer,
-                             double rekey_silence_ms)
-    : role_(role), self_(self), peer_(peer), rekey_ns_(msToNs(rekey_silence_ms)) {
+                             double rekey_silence_ms, uint8_t channel)
+    : role_(role),
+      channel_(channel),
+      self_(self),
+      peer_(peer),
+      rekey_ns_(msToNs(rekey_silence_ms)) {
   startSodium();
 }
 
@@ -328,15 +349,8 @@ SecureSession::Opened SecureSession::onHello(std::span<const uint8_t> d, int64_t
     hellos_stale_.fetch_add(1, std::memory_order_relaxed);
     return {Opened::Kind::kConsumed, {}};
   }
-  hello_tokens_ = std::min(
-      kHelloBurst, hello_tokens_ + static_cast<double>(now_ns - tokens_ns_) * 1e-9 * kHellosPerS);
-  tokens_ns_ = now_ns;
-  if (hello_tokens_ < 1.0) {
-    hellos_rate_limited_.fetch_add(1, std::memory_order_relaxed);
-    return {Opened::Kind::kConsumed, {}};
-  }
-  hello_tokens_ -= 1.0;
-  if (!verify(kHelloContext, d.data(), kHelloSigned, d.data() + kHelloSigned, peer_)) {
+  if (!takeVerifyToken(now_ns)) return {Opened::Kind::kConsumed, {}};
+  if (!verify(kHelloContext, channel_, d.data(), kHelloSigned, d.data() + kHelloSigned, peer_)) {
     return reject(auth_rejected_);
   }
   // Our half of the new session; it starts only when sealed data under it arrives.
@@ -352,19 +366,31 @@ SecureSession::Opened SecureSession::onHello(std::span<const uint8_t> d, int64_t
   pending_.created_ns = pending_.sent_ns = now_ns;
   pending_.hello_wall = sent_wall;
   pending_.rx.valid = true;
-  pending_.rx.sid = sessionId(d.data() + 8, eph_pk.data());
+  pending_.rx.sid = sessionId(d.data() + 8, eph_pk.data(), channel_);
   pending_.rx.key = rx_key;
   pending_.tx_key = tx_key;
   uint8_t* m = pending_.msg.data();
   writeOuterHeader(m, kKindReply);
   std::memcpy(m + 8, eph_pk.data(), 32);
   std::memcpy(m + 40, d.data() + 8, 32);
-  sign(kReplyContext, m, kReplySigned, m + kReplySigned, self_);
+  sign(kReplyContext, channel_, m, kReplySigned, m + kReplySigned, self_);
   sodium_memzero(rx_key.data(), rx_key.size());
   sodium_memzero(tx_key.data(), tx_key.size());
   std::memcpy(buf.data(), m, kHandshakeSize);
   replies_sent_.fetch_add(1, std::memory_order_relaxed);
   return {Opened::Kind::kReply, buf.first(kHandshakeSize)};
+}
+
+bool SecureSession::takeVerifyToken(int64_t now_ns) noexcept {
+  verify_tokens_ = std::min(
+      kHelloBurst, verify_tokens_ + static_cast<double>(now_ns - tokens_ns_) * 1e-9 * kHellosPerS);
+  tokens_ns_ = now_ns;
+  if (verify_tokens_ < 1.0) {
+    hellos_rate_limited_.fetch_add(1, std::memory_order_relaxed);
+    return false;
+  }
+  verify_tokens_ -= 1.0;
+  return true;
 }
 
 SecureSession::Opened SecureSession::onReply(std::span<const uint8_t> d, int64_t now_ns) noexcept {
@@ -375,8 +401,13 @@ SecureSession::Opened SecureSession::onReply(std::span<const uint8_t> d, int64_t
     return {Opened::Kind::kConsumed, {}};
   }
   if (d.size() != kHandshakeSize || !pending_.active ||
-      std::memcmp(d.data() + 40, pending_.eph_pk.data(), 32) != 0 ||
-      !verify(kReplyContext, d.data(), kReplySigned, d.data() + kReplySigned, peer_)) {
+      std::memcmp(d.data() + 40, pending_.eph_pk.data(), 32) != 0) {
+    return reject(auth_rejected_);
+  }
+  // The Hello's key is public, so forged Replies are cheap to make: they draw on the same
+  // budget of signature checks.
+  if (!takeVerifyToken(now_ns)) return {Opened::Kind::kConsumed, {}};
+  if (!verify(kReplyContext, channel_, d.data(), kReplySigned, d.data() + kReplySigned, peer_)) {
     return reject(auth_rejected_);
   }
   RxSession rx;
@@ -386,7 +417,7 @@ SecureSession::Opened SecureSession::onReply(std::span<const uint8_t> d, int64_t
     return reject(auth_rejected_);
   }
   rx.valid = true;
-  rx.sid = sessionId(pending_.eph_pk.data(), d.data() + 8);
+  rx.sid = sessionId(pending_.eph_pk.data(), d.data() + 8, channel_);
   sodium_memzero(pending_.eph_sk.data(), pending_.eph_sk.size());
   pending_.active = false;
   std::memcpy(last_reply_.data(), d.data(), kHandshakeSize);
@@ -441,7 +472,7 @@ size_t SecureSession::helloIfDue(int64_t now_ns, std::span<uint8_t> out) noexcep
     putU64(m + 56, static_cast<uint64_t>(std::chrono::duration_cast<std::chrono::nanoseconds>(
                                              std::chrono::system_clock::now().time_since_epoch())
                                              .count()));
-    sign(kHelloContext, m, kHelloSigned, m + kHelloSigned, self_);
+    sign(kHelloContext, channel_, m, kHelloSigned, m + kHelloSigned, self_);
   }
   pending_.sent_ns = now_ns;
   std::memcpy(out.data(), pending_.msg.data(), kHandshakeSize);

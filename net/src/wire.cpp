@@ -366,7 +366,8 @@ size_t encode(const Header& h, const Payload& p, std::span<uint8_t> out) noexcep
   } else if (const auto* ss = std::get_if<SafetyStateMsg>(&p)) {
     w.u8(ss->estop_engaged ? 1 : 0);
     w.u8(static_cast<uint8_t>(ss->last_stop));
-    w.zeros(2);
+    w.u8(ss->resume_guard ? 1 : 0);
+    w.zeros(1);
     w.u32(ss->last_estop_id);
     w.u32(ss->stops);
     w.u32(ss->refused);
@@ -613,14 +614,16 @@ DecodeError decode(std::span<const uint8_t> in, Message& out) noexcept {
       SafetyStateMsg ss;
       const uint8_t engaged = r.u8();
       const uint8_t last_stop = r.u8();
-      if (!r.zeros(2)) return DecodeError::kBadFlags;
+      const uint8_t guard = r.u8();
+      if (!r.zeros(1)) return DecodeError::kBadFlags;
       ss.last_estop_id = r.u32();
       ss.stops = r.u32();
       ss.refused = r.u32();
-      if (engaged > 1 || last_stop > static_cast<uint8_t>(SafetyStop::kContact)) {
+      if (engaged > 1 || guard > 1 || last_stop > static_cast<uint8_t>(SafetyStop::kContact)) {
         return DecodeError::kOutOfRange;
       }
       ss.estop_engaged = engaged == 1;
+      ss.resume_guard = guard == 1;
       ss.last_stop = static_cast<SafetyStop>(last_stop);
       out.payload = ss;
       return DecodeError::kOk;

@@ -280,6 +280,12 @@ TEST_CASE("the moved link timeout and bad safety values are refused with the key
     CHECK(contains(errorOf("[safety]\nworkspace_max_m = [0, 0, 100]\n"),
                    "key 'safety.workspace_max_m' = 100.0 is out of range"));
   }
+  SUBCASE("heartbeats slower than the link timeout, a stale time shorter than the FT period") {
+    CHECK(contains(errorOf("", {"net.heartbeat_ms=150"}),
+                   "key 'net.heartbeat_ms' = 150.0 must be below safety.link_timeout_ms = 100.0"));
+    CHECK(contains(errorOf("", {"safety.ft_stale_ms=1"}),
+                   "key 'safety.ft_stale_ms' = 1.0 must exceed the FT sample period"));
+  }
   SUBCASE("an empty or inverted workspace box") {
     const auto e =
         errorOf("[safety]\nworkspace_min_m = [0, 0, 0.5]\nworkspace_max_m = [1, 1, 0.5]\n");

@@ -261,8 +261,11 @@ TEST_CASE("camera controls reach the slave's camera and come back as its state")
   CHECK(s.slave.metrics()["video"]["controls_applied"].get<uint64_t>() == 3);
 }
 
-TEST_CASE("video goes only to the control channel's master host") {
-  Session s(directProfile({"video.width=320", "video.height=240", "video.fps=10"}));
+// Secure, the thief's plain hellos do not authenticate; insecure, the host check refuses them.
+static void videoThief(bool insecure) {
+  CAPTURE(insecure);
+  Session s(directProfile({"video.width=320", "video.height=240", "video.fps=10",
+                           "security.insecure=" + std::string(insecure ? "true" : "false")}));
   REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 3; }, 20.0));
   // Another host (127.0.0.2, loopback too) asks for the stream with master hellos.
   asio::io_context io;
@@ -282,9 +285,22 @@ TEST_CASE("video goes only to the control channel's master host") {
   io.poll();
   s.stop();
   CHECK(received == 0);
-  // Its plain hellos do not authenticate (with --insecure, the host check refuses them).
-  CHECK(s.slave.metrics()["security"]["video"]["auth_rejected"].get<uint64_t>() >= 50);
-  CHECK(s.slave.metrics()["video"]["master_changes"] == 1);
+  const auto sm = s.slave.metrics();
+  if (insecure) {
+    CHECK(sm["video"]["rejected_unexpected"].get<uint64_t>() >= 50);
+  } else {
+    CHECK(sm["security"]["video"]["auth_rejected"].get<uint64_t>() >= 50);
+  }
+  CHECK(sm["video"]["master_changes"] == 1);
+}
+
+TEST_CASE("video goes only to the control channel's master host") {
+  SUBCASE("insecure") {
+    videoThief(true);
+  }
+  SUBCASE("secure") {
+    videoThief(false);
+  }
 }
 
 // Insecure, the decoder and the peer checks are all there is; secure, nothing unauthentic even

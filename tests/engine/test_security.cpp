@@ -3,7 +3,9 @@
 #include <doctest/doctest.h>
 
 #include <asio/io_context.hpp>
+#include <atomic>
 #include <cstring>
+#include <memory>
 #include <mutex>
 #include <random>
 #include <thread>
@@ -40,6 +42,7 @@ class Tap {
           }
           std::lock_guard lock(mu_);
           master_ = from;
+          if (drop_to_slave.load()) return;
           // Sealed data (not the handshake) is what an attacker would replay.
           if (d.size() > net::kSealOverhead && d[4] == 3 && recorded_.size() < 4096) {
             recorded_.emplace_back(d.begin(), d.end());
@@ -58,6 +61,8 @@ class Tap {
     return recorded_;
   }
   bool inject(std::span<const uint8_t> d) { return channel_.sendTo(d, slave_); }
+  // While set, what the master sends is lost; the slave's datagrams still reach it.
+  std::atomic<bool> drop_to_slave{false};
 
  private:
   asio::io_context io_;
@@ -68,22 +73,38 @@ class Tap {
   std::thread thread_;
 };
 
+// Both engines in this process, secured, the tap between them.
+struct TapSession {
+  TapSession()
+      : p(loadProfile("default",
+                      {"link.enabled=true", "link.host=127.0.0.1", "net.slave_control_port=0",
+                       "video.enabled=false", "realtime.lock_memory=false",
+                       "security.key_dir=" + test::keyDir()})),
+        slave_dev(p),
+        slave(p, slave_dev.mirrored, slave_dev.fts, nullptr) {
+    slave.start();
+    tap = std::make_unique<Tap>(slave.controlPort());
+    p.link.master_port = tap->port();
+    master_dev = std::make_unique<SimMasterDevices>(p);
+    master = std::make_unique<MasterEngine>(p, master_dev->op);
+    master_dev->op.watch(&master->operatorView());
+    master->start();
+  }
+  Profile p;
+  SimSlaveDevices slave_dev;
+  SlaveEngine slave;
+  std::unique_ptr<Tap> tap;
+  std::unique_ptr<SimMasterDevices> master_dev;
+  std::unique_ptr<MasterEngine> master;
+};
+
 }  // namespace
 
 TEST_CASE("of 120000 forged, modified and replayed datagrams none is acted on") {
-  Profile p =
-      loadProfile("default", {"link.enabled=true", "link.host=127.0.0.1",
-                              "net.slave_control_port=0", "video.enabled=false",
-                              "realtime.lock_memory=false", "security.key_dir=" + test::keyDir()});
-  SimSlaveDevices slave_dev(p);
-  SlaveEngine slave(p, slave_dev.mirrored, slave_dev.fts, nullptr);
-  slave.start();
-  Tap tap(slave.controlPort());
-  p.link.master_port = tap.port();
-  SimMasterDevices master_dev(p);
-  MasterEngine master(p, master_dev.op);
-  master_dev.op.watch(&master.operatorView());
-  master.start();
+  TapSession ts;
+  SlaveEngine& slave = ts.slave;
+  MasterEngine& master = *ts.master;
+  Tap& tap = *ts.tap;
 
   // The session is up and commands flow through the tap.
   REQUIRE(waitFor([&] { return slave.status().commands_received > 500; }, 15.0));
@@ -149,4 +170,39 @@ TEST_CASE("of 120000 forged, modified and replayed datagrams none is acted on") 
   // The operator's session carried on throughout.
   CHECK(mm["ft_samples_received"].get<uint64_t>() > 1000);
   CHECK(mm["auth_rejected"] == 0);
+}
+
+TEST_CASE("a one-way loss (master to slave only) holds the arm, and it resumes without a jump") {
+  // The master hears the slave throughout, so it never sees its link go down: it learns of the
+  // hold from the slave's safety state and re-anchors; the slave obeys only targets near the
+  // held pose until then.
+  TapSession ts;
+  SlaveEngine& slave = ts.slave;
+  MasterEngine& master = *ts.master;
+  Tap& tap = *ts.tap;
+  // The scripted operator is moving the arm.
+  REQUIRE(waitFor([&] { return slave.status().moving; }, 20.0));
+  tap.drop_to_slave = true;
+  const bool held = waitFor([&] { return slave.status().watchdog_stops == 1; }, 5.0);
+  INFO("slave: stops " << slave.status().watchdog_stops << " link " << slave.status().link_state
+                       << " commands " << slave.status().commands_received);
+  REQUIRE(held);
+  const uint64_t applied_before = slave.status().commands_received;
+  // The operator keeps moving the stylus while the slave hears nothing, for half a second.
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  CHECK(master.status().link_state == "up");  // the slave's datagrams still arrive
+  tap.drop_to_slave = false;
+  REQUIRE(waitFor([&] { return slave.status().watchdog_resumes == 1; }, 5.0));
+  // Commands flow and move the arm again.
+  REQUIRE(waitFor([&] { return slave.status().commands_received > applied_before + 500; }, 10.0));
+  master.stop();
+  slave.stop();
+  const auto sm = slave.metrics();
+  const auto mm = master.metrics();
+  INFO("slave watchdog " << sm["watchdog"].dump() << "\nmaster watchdog " << mm["watchdog"].dump());
+  CHECK(mm["watchdog"]["slave_resume_guards"].get<uint64_t>() >= 1);
+  // The first command obeyed after the resume was within 5 mm of the held hand: no jump.
+  CHECK(sm["watchdog"]["resume_offset_mm"]["count"] == 1);
+  CHECK(sm["watchdog"]["resume_offset_mm"]["max"].get<double>() <= 5.0);
+  CHECK(sm["commands_applied"].get<uint64_t>() > 0);
 }

@@ -101,6 +101,11 @@ TEST_CASE("key files: written restricted, read back, refused when open to others
                        ConfigError);
   CHECK_THROWS_WITH_AS(readPublicKeyFile(dir), doctest::Contains("not a regular file"),
                        ConfigError);
+  // Whoever can write the peer's public key could pin their own.
+  ::chmod((dir + "/slave.pub").c_str(), 0664);
+  CHECK_THROWS_WITH_AS(readPublicKeyFile(dir + "/slave.pub"),
+                       doctest::Contains("writable by group or others (mode 0664): chmod 644"),
+                       ConfigError);
   std::filesystem::remove_all(dir);
 }
 
@@ -183,6 +188,22 @@ TEST_CASE("a peer with another identity cannot open a session") {
   const auto r = fake_slave.open(p.hello(), p.now, b);
   REQUIRE(r.kind == Kind::kReply);
   CHECK(p.toInit(Bytes(r.bytes.begin(), r.bytes.end())).kind == Kind::kRejected);
+  CHECK_FALSE(p.init.established());
+}
+
+TEST_CASE("a handshake of one channel is no handshake on the other") {
+  Pair p;  // the control channel's pair (channel 0)
+  SecureSession video_master(SecureRole::kInitiator, p.m, p.s.public_key, 100.0, 1);
+  SecureSession video_slave(SecureRole::kResponder, p.s, p.m.public_key, 100.0, 1);
+  std::array<uint8_t, kHandshakeSize> h{};
+  REQUIRE(video_master.helloIfDue(p.now, h) == kHandshakeSize);
+  // The video channel's Hello, same identities, sent to the control channel: refused.
+  CHECK(p.toResp(Bytes(h.begin(), h.end())).kind == Kind::kRejected);
+  CHECK(p.resp.authRejected() == 1);
+  // A Reply of the video channel to the control channel's Hello: refused too.
+  std::array<uint8_t, 2048> b{};
+  const auto r = video_slave.open(p.hello(), p.now, b);
+  CHECK(r.kind == Kind::kRejected);  // the control Hello is no Hello on video either
   CHECK_FALSE(p.init.established());
 }
 
@@ -278,6 +299,7 @@ TEST_CASE("sealing from several threads during rekeys never repeats a nonce unde
   constexpr int kPerThread = 20000;
   std::vector<Bytes> sealed[2];
   std::atomic<bool> go{false};
+  std::atomic<int> done{0};
   auto sender = [&](int k) {
     while (!go.load()) {
     }
@@ -285,18 +307,22 @@ TEST_CASE("sealing from several threads during rekeys never repeats a nonce unde
       Bytes b = Pair::seal(p.init, Pair::plain(static_cast<uint32_t>(i)));
       if (!b.empty()) sealed[k].push_back(std::move(b));
     }
+    ++done;
   };
   std::thread a(sender, 0), b(sender, 1);
   go = true;
-  // This thread (the receive thread's role) rekeys repeatedly meanwhile.
-  for (int k = 0; k < 20; ++k) {
+  // This thread (the receive thread's role) rekeys for as long as both seal, at least 20 times.
+  int rekeys = 0;
+  while (done.load() < 2 || rekeys < 20) {
     p.now += 250 * kMs;
     const auto r = p.toResp(p.hello());
     REQUIRE(r.kind == Kind::kReply);
     REQUIRE(p.toInit(Bytes(r.bytes.begin(), r.bytes.end())).kind == Kind::kConsumed);
+    ++rekeys;
   }
   a.join();
   b.join();
+  MESSAGE(rekeys << " rekeys during the sealing");
   std::set<std::pair<uint64_t, uint64_t>> nonces;  // (session id, counter)
   size_t total = 0;
   for (const auto& v : sealed) {

@@ -1276,6 +1276,13 @@ TEST_CASE("safety states round-trip with the documented layout") {
   CHECK(d.last_estop_id == s.last_estop_id);
   CHECK(d.stops == s.stops);
   CHECK(d.refused == s.refused);
+  CHECK_FALSE(d.resume_guard);
+  SafetyStateMsg guarded;
+  guarded.resume_guard = true;
+  const auto g = encoded(guarded);
+  CHECK(g[kHeaderSize + 2] == 1);
+  REQUIRE(decode(g, m) == DecodeError::kOk);
+  CHECK(std::get<SafetyStateMsg>(m.payload).resume_guard);
   // Every reason round-trips, and has its own snake_case name.
   std::vector<std::string> names;
   for (int r = 0; r <= static_cast<int>(SafetyStop::kContact); ++r) {
@@ -1307,12 +1314,13 @@ TEST_CASE("malformed safety states are rejected with their reasons") {
       CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
     }
   }
-  SUBCASE("nonzero reserved bytes") {
-    for (size_t i = 2; i < 4; ++i) {
-      auto b = good;
-      b[kHeaderSize + i] = 0x10;
-      CHECK(decodeBytes(b) == DecodeError::kBadFlags);
-    }
+  SUBCASE("resume guard not 0 or 1, nonzero reserved byte") {
+    auto b = good;
+    b[kHeaderSize + 2] = 2;
+    CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
+    b = good;
+    b[kHeaderSize + 3] = 0x10;
+    CHECK(decodeBytes(b) == DecodeError::kBadFlags);
   }
   SUBCASE("wrong payload size") {
     auto b = encoded(EStopMsg{});  // 8 bytes labelled as a safety state

@@ -18,14 +18,15 @@
 //
 //   Hello (136 bytes): 8 initiator's ephemeral X25519 public key (32), 40 random (16),
 //     56 wall-clock time of the Hello, int64 ns (8), 64 Ed25519 signature (64) of
-//     "tele-hello-v1" and bytes 0..63. While a session is alive the responder ignores Hellos
-//     not newer than its own (replays), before checking their signature.
+//     "tele-hello-v1", the channel byte and bytes 0..63. While a session is alive the responder
+//     ignores Hellos not newer than its own (replays), before checking their signature.
 //   Reply (136 bytes): 8 responder's ephemeral public key (32), 40 the initiator's ephemeral
-//     public key it answers (32), 72 Ed25519 signature (64) of "tele-reply-v1" and bytes 0..71.
-//   Data: 8 session id (8: BLAKE2b of both ephemeral keys), 16 counter (8), 24 ciphertext of
-//     the tele datagram (wire.hpp) followed by the 16-byte Poly1305 tag. Bytes 0..23 are the
-//     additional data; the nonce is the counter, zero-padded to 24 bytes (a key per session and
-//     direction, and the counter never repeats under a key).
+//     public key it answers (32), 72 Ed25519 signature (64) of "tele-reply-v1", the channel
+//     byte and bytes 0..71.
+//   Data: 8 session id (8: BLAKE2b of both ephemeral keys and the channel), 16 counter (8),
+//     24 ciphertext of the tele datagram (wire.hpp) followed by the 16-byte Poly1305 tag. Bytes
+//     0..23 are the additional data; the nonce is the counter, zero-padded to 24 bytes (a key
+//     per session and direction, and the counter never repeats under a key).
 //
 // Receiving rejects, and counts: anything that does not authenticate (auth_rejected: forged,
 // modified, plaintext, unknown session, bad signature) and anything already seen or older than
@@ -82,8 +83,10 @@ class SecureSession {
   // `rekey_silence_ms`: the initiator starts a fresh handshake after hearing nothing authentic
   // for this long (also the Hello retry period while no Reply comes). Throws tele::Error when
   // libsodium cannot start.
+  // `channel` binds the handshakes to one socket pair (0 control, 1 video): a session of one
+  // channel cannot be opened or confirmed with the other's messages.
   SecureSession(SecureRole role, const IdentityKeys& self, const PublicKey& peer,
-                double rekey_silence_ms);
+                double rekey_silence_ms, uint8_t channel = 0);
   ~SecureSession();
   SecureSession(const SecureSession&) = delete;
   SecureSession& operator=(const SecureSession&) = delete;
@@ -152,11 +155,14 @@ class SecureSession {
   Opened onReply(std::span<const uint8_t> d, int64_t now_ns) noexcept;
   Opened onData(std::span<const uint8_t> d, int64_t now_ns, std::span<uint8_t> buf) noexcept;
   Opened reject(std::atomic<uint64_t>& counter) noexcept;
+  // One signature check from the budget (kHellosPerS, in bursts); false when it is spent.
+  bool takeVerifyToken(int64_t now_ns) noexcept;
   void installTx(uint64_t sid, const std::array<uint8_t, 32>& key) noexcept;
   // The session becomes current; the current one stays open for datagrams already in flight.
   void promote(const RxSession& rx, const std::array<uint8_t, 32>& tx_key, int64_t now_ns) noexcept;
 
   SecureRole role_;
+  uint8_t channel_;
   IdentityKeys self_;
   PublicKey peer_;
   int64_t rekey_ns_;
@@ -165,7 +171,7 @@ class SecureSession {
   RxSession current_, previous_;
   Pending pending_;
   int64_t last_authentic_ns_ = 0;
-  double hello_tokens_ = 20.0;  // responder: the budget of Hello signature checks
+  double verify_tokens_ = 20.0;  // the budget of handshake signature checks
   int64_t tokens_ns_ = 0;
   int64_t confirmed_wall_ = 0;                        // responder: the current session's Hello time
   std::array<uint8_t, 32> confirmed_eph_{};           // responder: the current session's Hello key

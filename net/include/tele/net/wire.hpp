@@ -68,7 +68,9 @@
 //   offset size  field
 //        0    1  e-stop engaged (0 or 1)
 //        1    1  last stop (SafetyStop, 0..6): why the slave last held the arm
-//        2    2  reserved (0)
+//        2    1  resume guard (0 or 1): the watchdog held the arm, and the slave obeys only a
+//                target near the held hand until one is obeyed (the master re-anchors to it)
+//        3    1  reserved (0)
 //        4    4  request id of the last kEStop applied (0: none yet)
 //        8    4  stops: times the slave held the arm for safety (every reason; wraps)
 //       12    4  refused: commands refused for safety (e-stop, workspace, contact; wraps)
@@ -389,6 +391,7 @@ struct SafetyStateMsg {
   uint32_t last_estop_id = 0;  // request id of the newest EStopMsg applied (0: none)
   uint32_t stops = 0;          // times the arm was held for safety, every reason (wraps)
   uint32_t refused = 0;        // commands refused for safety (wraps)
+  bool resume_guard = false;   // after a watchdog stop: only a target near the held hand
 };
 
 // Stable snake_case name of a safety stop reason, as used in metrics ("none", "watchdog",
