@@ -179,13 +179,6 @@ double num(const json& j, const std::string& pointer) {
   return j.contains(p) && j[p].is_number() ? j[p].get<double>() : so::kNaN;
 }
 
-std::string loadAverage() {
-  std::ifstream in("/proc/loadavg");
-  std::string a, b, c;
-  in >> a >> b >> c;
-  return a + " " + b + " " + c;
-}
-
 std::string machine() {
   std::string model = "model unknown";
   std::ifstream in("/proc/cpuinfo");
@@ -195,19 +188,8 @@ std::string machine() {
       break;
     }
   }
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  const int cpus = sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 0;
-  return "host " + sw::hostName() + ", " + std::to_string(cpus) + " CPUs (" + model + ")";
-}
-
-std::string commandLine(int argc, char** argv) {
-  std::string s;
-  for (int i = 0; i < argc; ++i) {
-    const std::string a = argv[i];
-    s += (i ? " " : "") + (a.find_first_of(" \t\"'$\\") == std::string::npos ? a : "'" + a + "'");
-  }
-  return s;
+  return "host " + sw::hostName() + ", " + std::to_string(sw::allowedCpus()) + " CPUs (" + model +
+         ")";
 }
 
 }  // namespace
@@ -262,10 +244,10 @@ int main(int argc, char** argv) {
                         : std::string("off (direct)")) +
         ", " + sw::clockText(duration_s) + " (warm-up " + sw::fixed(warmup_s, 0) + " s)";
     info.machine = machine();
-    info.load = loadAverage();
+    info.load = sw::loadAverage();
     info.started = sw::isoNow();
     info.status = "running";
-    info.command = commandLine(argc, argv);
+    info.command = sw::commandLine(argc, argv);
 
     const fs::path out_dir(out);
     fs::create_directories(out_dir);

@@ -132,30 +132,6 @@ std::string procField(const std::string& path, const std::string& key) {
   return "";
 }
 
-std::string loadAverage() {
-  std::ifstream in("/proc/loadavg");
-  std::string a, b, c;
-  in >> a >> b >> c;
-  return a + " " + b + " " + c;
-}
-
-int allowedCpus() {
-  cpu_set_t set;
-  CPU_ZERO(&set);
-  return sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 0;
-}
-
-// The command line as typed, each argument with a space or quote in it single-quoted.
-std::string commandLine(int argc, char** argv) {
-  std::string s;
-  for (int i = 0; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (i > 0) s += ' ';
-    s += a.find_first_of(" \t\"'$\\") == std::string::npos ? a : "'" + a + "'";
-  }
-  return s;
-}
-
 // One session beside tele-bare-loop. Each of the two runs waits for stop signals with its own
 // StopSignals (one per thread, so neither reads the other's state); a signal taken by one is
 // raised again for the other, so that both children end cleanly on Ctrl-C.
@@ -524,12 +500,12 @@ int main(int argc, char** argv) {
                     ", " + fixed(duration_s, 1) + " s per session, " + std::to_string(repeats) +
                     (repeats == 1 ? " repeat" : " repeats");
     const std::string cpu = procField("/proc/cpuinfo", "model name");
-    info.machine = "host " + sw::hostName() + ", " + std::to_string(allowedCpus()) + " CPUs (" +
+    info.machine = "host " + sw::hostName() + ", " + std::to_string(sw::allowedCpus()) + " CPUs (" +
                    (cpu.empty() ? std::string("model unknown") : cpu) + ")";
-    info.load = loadAverage();
+    info.load = sw::loadAverage();
     info.started = sw::isoNow();
     info.status = "running";
-    info.command = commandLine(argc, argv);
+    info.command = sw::commandLine(argc, argv);
     info.sessions_planned = 2 * repeats;
     std::string sets_text;
     for (const auto& s : sets) sets_text += " --set " + s;

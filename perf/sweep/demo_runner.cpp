@@ -1,6 +1,7 @@
 #include "demo_runner.hpp"
 
 #include <fcntl.h>
+#include <sched.h>
 #include <spawn.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -54,6 +55,29 @@ std::string isoNow() {
 std::string hostName() {
   char buf[256] = {};
   return gethostname(buf, sizeof buf - 1) == 0 ? buf : "";
+}
+
+std::string loadAverage() {
+  std::ifstream in("/proc/loadavg");
+  std::string a, b, c;
+  in >> a >> b >> c;
+  return a + " " + b + " " + c;
+}
+
+int allowedCpus() {
+  cpu_set_t set;
+  CPU_ZERO(&set);
+  return sched_getaffinity(0, sizeof set, &set) == 0 ? CPU_COUNT(&set) : 0;
+}
+
+std::string commandLine(int argc, char** argv) {
+  std::string s;
+  for (int i = 0; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (i > 0) s += ' ';
+    s += a.find_first_of(" \t\"'$\\") == std::string::npos ? a : "'" + a + "'";
+  }
+  return s;
 }
 
 std::string lastLine(const fs::path& path) {

@@ -37,6 +37,12 @@ std::string fixed(double v, int decimals);
 std::string isoNow();
 // This machine's host name, or "" when unknown.
 std::string hostName();
+// The three load averages of /proc/loadavg ("1.81 1.69 1.76").
+std::string loadAverage();
+// How many CPUs this process may run on (0 when unknown).
+int allowedCpus();
+// The command line as typed, each argument with a space or quote in it single-quoted.
+std::string commandLine(int argc, char** argv);
 
 // The last non-empty line of a log, for a one-line failure message.
 std::string lastLine(const std::filesystem::path& path);
