@@ -311,7 +311,7 @@ struct MasterEngine::Impl {
       onFtSample(*s, t_ns);
     } else if (const auto* pong = std::get_if<net::ClockPongMsg>(&m.payload)) {
       // Only the answer to a ping we sent counts, once.
-      if (takePing(pong->ping_id, pong->t1_ns) &&
+      if (pings.answered(pong->ping_id, pong->t1_ns) &&
           sync.addSample(pong->t1_ns, pong->t2_ns, pong->t3_ns, t_ns)) {
         clock.write(sync.estimate());
       } else {
@@ -380,21 +380,9 @@ struct MasterEngine::Impl {
     arm(heartbeat_timer, p.net.heartbeat_ms, [this] { sendHeartbeat(); });
   }
 
-  bool takePing(uint32_t id, int64_t t1) {
-    for (auto& [sent_id, sent_t1] : pings_in_flight) {
-      if (sent_id == id && sent_t1 == t1 && id != 0) {
-        sent_id = 0;
-        return true;
-      }
-    }
-    return false;
-  }
-
   void sendPing() {
     const int64_t t1 = nowNs();
-    ++ping_id;
-    pings_in_flight[ping_id % pings_in_flight.size()] = {ping_id, t1};
-    sendFromNet(net::ClockPingMsg{ping_id, t1}, t1);
+    sendFromNet(net::ClockPingMsg{pings.sent(t1), t1}, t1);
     // Ping fast until the filter window is full, then at the configured period.
     const double next_ms = sync.estimate().samples < net::ClockSync::kWindow
                                ? std::min(20.0, p.net.clock_sync_ms)
@@ -521,8 +509,7 @@ struct MasterEngine::Impl {
   detail::LinkWatch link;
   detail::LinkSecurity security;
   uint32_t net_seq = 0;
-  uint32_t ping_id = 0;
-  std::array<std::pair<uint32_t, int64_t>, 16> pings_in_flight{};
+  net::PingLedger pings;
   std::atomic<uint64_t> pongs_refused{0};
   uint32_t last_seq_from_slave = 0;
   std::atomic<uint64_t> wrong_direction{0};
@@ -808,7 +795,8 @@ nlohmann::json MasterEngine::metrics() const {
         {"clock_offset_ms", synced ? nsToMs(ce.offset_ns) : 0.0},
         {"clock_samples", synced ? ce.samples : 0},
         {"clock_synced", synced},
-        {"pongs_refused", m.pongs_refused.load()}}},
+        {"pongs_refused", m.pongs_refused.load()},
+        {"pings_in_flight", m.pings.inFlight()}}},
       {"rejected", detail::rejectsJson(m.rejects, m.wrong_direction.load(),
                                        m.unexpected_peer.load(), m.ft_out_of_order.load())},
       {"phase_align",

@@ -43,4 +43,20 @@ bool ClockSync::addSample(int64_t t1, int64_t t2, int64_t t3, int64_t t4) noexce
   return true;
 }
 
+uint32_t PingLedger::sent(int64_t t1) noexcept {
+  if (++last_id_ == 0) ++last_id_;
+  Slot& slot = slots_[last_id_ % kSlots];
+  if (slot.id == 0) ++in_flight_;
+  slot = Slot{last_id_, t1};
+  return last_id_;
+}
+
+bool PingLedger::answered(uint32_t id, int64_t t1) noexcept {
+  Slot& slot = slots_[id % kSlots];
+  if (id == 0 || slot.id != id || slot.t1 != t1) return false;
+  slot.id = 0;
+  --in_flight_;
+  return true;
+}
+
 }  // namespace tele::net

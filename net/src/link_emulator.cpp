@@ -161,7 +161,10 @@ void LinkRelay::onDatagram(size_t channel, bool to_slave, std::span<const uint8_
     buffers_[b].assign(d.begin(), d.end());
     pending_.push(
         Pending{release[static_cast<size_t>(i)], order_++, channel, to_slave, b, d.size()});
+    in_flight_bytes_ += d.size();
   }
+  peak_in_flight_ = std::max(peak_in_flight_, pending_.size());
+  peak_in_flight_bytes_ = std::max(peak_in_flight_bytes_, in_flight_bytes_);
   arm();
 }
 
@@ -201,6 +204,7 @@ void LinkRelay::releaseDue() {
       ++send_failures_;
     }
     free_buffers_.push_back(p.buffer);
+    in_flight_bytes_ -= p.size;
   }
 }
 
@@ -246,7 +250,16 @@ nlohmann::json LinkRelay::metrics() const {
                               {"dropped_not_from_slave", ch.not_from_slave},
                               {"dropped_no_master", ch.to_master_no_peer}};
   }
+  // What the delay line holds: datagrams between arrival and release, and the buffers kept for
+  // them (a buffer is reused, never freed, so the pool is the peak).
+  size_t pool_bytes = 0;
+  for (const auto& b : buffers_) pool_bytes += b.capacity();
+  const nlohmann::json in_flight = {{"peak_datagrams", peak_in_flight_},
+                                    {"peak_bytes", peak_in_flight_bytes_},
+                                    {"buffers", buffers_.size()},
+                                    {"buffer_bytes", pool_bytes}};
   return nlohmann::json{{"to_slave", dir(to_slave_, lateness_ns_[0])},
+                        {"in_flight", in_flight},
                         {"to_master", dir(to_master_, lateness_ns_[1])},
                         {"channels", channels},
                         {"send_failures", send_failures_}};

@@ -2,6 +2,7 @@
 
 #include <climits>
 #include <random>
+#include <vector>
 
 #include "tele/core/clock.hpp"
 #include "tele/net/clock_sync.hpp"
@@ -82,4 +83,41 @@ TEST_CASE("inconsistent timestamps are refused") {
   CHECK_FALSE(sync.addSample(0, 0, sToNs(11.0), sToNs(11.0) + 1));
   CHECK(sync.rejected() == 6);
   CHECK_FALSE(sync.estimate().valid);
+}
+
+TEST_CASE("every pong of a long round trip is matched once, at the fastest ping rate") {
+  using tele::net::PingLedger;
+  // A 1.5 s one-way link pinged every 10 ms: 300 pings in flight before the first pong.
+  PingLedger ledger;
+  std::vector<std::pair<uint32_t, int64_t>> sent;
+  const int64_t period = PingLedger::kMinPeriodNs;
+  for (int i = 0; i < 300; ++i) {
+    const int64_t t1 = sToNs(1.0) + i * period;
+    sent.emplace_back(ledger.sent(t1), t1);
+  }
+  CHECK(ledger.inFlight() == 300);
+  for (const auto& [id, t1] : sent) CHECK(ledger.answered(id, t1));
+  CHECK(ledger.inFlight() == 0);
+  // A duplicate, a forged t1 and an id never sent count for nothing.
+  CHECK_FALSE(ledger.answered(sent[5].first, sent[5].second));
+  const uint32_t id = ledger.sent(sToNs(9.0));
+  CHECK_FALSE(ledger.answered(id, sToNs(9.0) + 1));
+  CHECK_FALSE(ledger.answered(id + 1, sToNs(9.0)));
+  CHECK_FALSE(ledger.answered(0, 0));
+  CHECK(ledger.answered(id, sToNs(9.0)));
+}
+
+TEST_CASE("a ping is matchable for the longest round trip ClockSync accepts, and no longer") {
+  using tele::net::PingLedger;
+  PingLedger ledger;
+  const uint32_t first = ledger.sent(0);
+  // kSlots - 1 more pings: the first is still remembered.
+  for (size_t i = 1; i < PingLedger::kSlots; ++i) ledger.sent(static_cast<int64_t>(i));
+  CHECK(ledger.inFlight() == PingLedger::kSlots);
+  CHECK(ledger.answered(first, 0));
+  // One lap later its slot holds a newer ping: the old answer is refused, the new one matched.
+  const uint32_t lap = ledger.sent(sToNs(20.0));
+  CHECK(lap % PingLedger::kSlots == first % PingLedger::kSlots);
+  CHECK_FALSE(ledger.answered(first, 0));
+  CHECK(ledger.answered(lap, sToNs(20.0)));
 }

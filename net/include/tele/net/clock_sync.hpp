@@ -12,6 +12,10 @@
 //   tele::net::ClockSync sync;
 //   sync.addSample(t1, t2, t3, t4);
 //   int64_t t_master = t_slave - sync.estimate().offset_ns;
+//
+// PingLedger remembers the pings in flight, so that only the answer to a ping we sent counts,
+// once, however long the link: it holds every ping of the last kMaxRoundTripNs at the fastest
+// ping period a profile allows.
 #pragma once
 
 #include <array>
@@ -51,6 +55,33 @@ class ClockSync {
   int next_ = 0;
   uint64_t rejected_ = 0;
   ClockEstimate est_;
+};
+
+// The master's pings in flight, keyed by id. Not real-time: runs on the network thread.
+class PingLedger {
+ public:
+  // Pings are sent at least this far apart (net.clock_sync_ms >= 10 ms and the filling rate).
+  static constexpr int64_t kMinPeriodNs = 10'000'000;
+  static constexpr size_t kSlots = 1024;
+  static_assert(static_cast<int64_t>(kSlots) * kMinPeriodNs >= ClockSync::kMaxRoundTripNs,
+                "a ping must stay matchable for the longest round trip ClockSync accepts");
+
+  // Records a ping sent at t1 (master clock); returns its id (never 0).
+  uint32_t sent(int64_t t1) noexcept;
+  // True once for the pong of a ping we sent (same id, same t1) and still remember; false for a
+  // duplicate, a forgery or an answer older than kSlots pings.
+  bool answered(uint32_t id, int64_t t1) noexcept;
+  // Pings sent and not (yet) answered among the last kSlots.
+  [[nodiscard]] size_t inFlight() const noexcept { return in_flight_; }
+
+ private:
+  struct Slot {
+    uint32_t id = 0;
+    int64_t t1 = 0;
+  };
+  std::array<Slot, kSlots> slots_{};
+  uint32_t last_id_ = 0;
+  size_t in_flight_ = 0;
 };
 
 }  // namespace tele::net

@@ -119,7 +119,8 @@ class LinkRelay {
   [[nodiscard]] asio::io_context& io() noexcept { return io_; }
   // Master-facing port of channel i (useful when it was 0).
   [[nodiscard]] uint16_t masterSidePort(size_t i) const;
-  // Metrics: per direction counts, scheduled delay and release lateness. Call after run().
+  // Metrics: per direction counts, scheduled delay and release lateness; what the delay line held
+  // at its peak. Call after run().
   [[nodiscard]] nlohmann::json metrics() const;
   [[nodiscard]] const LinkShaper& shaper(bool to_slave) const noexcept {
     return to_slave ? to_slave_ : to_master_;
@@ -166,6 +167,9 @@ class LinkRelay {
   std::vector<std::vector<uint8_t>> buffers_;
   std::vector<size_t> free_buffers_;
   uint64_t order_ = 0;
+  size_t in_flight_bytes_ = 0;
+  size_t peak_in_flight_ = 0;
+  size_t peak_in_flight_bytes_ = 0;
   int64_t armed_for_ns_ = INT64_MAX;
   Histogram lateness_ns_[2];
   uint64_t send_failures_ = 0;
