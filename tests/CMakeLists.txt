@@ -63,6 +63,13 @@ tele_add_test(test_integration
 target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
 add_dependencies(test_integration tele-demo tele-master tele-slave tele-link tele-keygen)
 set_tests_properties(test_integration PROPERTIES TIMEOUT 300)
+# Long links (250 ms and 1.5 s one way): the whole engine through tele-demo, about 110 s.
+tele_add_test(test_long_delay
+  SOURCES integration/test_long_delay.cpp
+  LIBS tele::net tele::core LABELS "threaded;integration")
+target_compile_definitions(test_long_delay PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
+add_dependencies(test_long_delay tele-demo tele-master tele-slave tele-link)
+set_tests_properties(test_long_delay PROPERTIES TIMEOUT 400)
 # Faults mid-session (issue 6): slave, link and master started one by one, killed, restarted
 # and the link changed under them; about 45 s, under AddressSanitizer too.
 tele_add_test(test_faults

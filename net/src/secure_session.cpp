@@ -313,6 +313,8 @@ SecureSession::Opened SecureSession::onData(std::span<const uint8_t> d, int64_t 
   } else {
     rx->window[behind / 64] |= uint64_t{1} << (behind % 64);
   }
+  // The peer's first datagram under the session we confirmed: the handshake's grace is over.
+  if (rx == &current_) confirm_grace_ns_ = 0;
   if (is_pending) {
     // The initiator has the keys of our Reply: the new session is confirmed.
     const RxSession confirmed = pending_.rx;
@@ -419,6 +421,10 @@ SecureSession::Opened SecureSession::onReply(std::span<const uint8_t> d, int64_t
   rx.valid = true;
   rx.sid = sessionId(pending_.eph_pk.data(), d.data() + 8, channel_);
   sodium_memzero(pending_.eph_sk.data(), pending_.eph_sk.size());
+  // The peer switches to the new session once our first datagram under it arrives, so its own
+  // first one comes a round trip after now: allow the handshake's time (first Hello to this
+  // Reply, at least a round trip) on top of the rekey silence before calling the link quiet.
+  confirm_grace_ns_ = now_ns - pending_.created_ns;
   pending_.active = false;
   std::memcpy(last_reply_.data(), d.data(), kHandshakeSize);
   promote(rx, tx_key, now_ns);
@@ -457,7 +463,8 @@ size_t SecureSession::helloIfDue(int64_t now_ns, std::span<uint8_t> out) noexcep
     // Waiting for the Reply: the same Hello again once per retry period.
     if (now_ns - pending_.sent_ns < rekey_ns_) return 0;
   } else {
-    const bool quiet = !established() || now_ns - last_authentic_ns_ > rekey_ns_;
+    const bool quiet =
+        !established() || now_ns - last_authentic_ns_ > rekey_ns_ + confirm_grace_ns_;
     if (!pending_.active && !quiet) return 0;
     // A new handshake: a fresh ephemeral key, signed by our identity.
     pending_ = Pending{};

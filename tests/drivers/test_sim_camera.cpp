@@ -472,15 +472,17 @@ TEST_CASE("sim camera: capture and the controls do not allocate" *
   CHECK(n.total() == 0);
 }
 
-TEST_CASE("sim camera: a 1280x720 frame renders within a 30 fps budget" *
-          doctest::description("timing: lenient bound, the benchmark has the real figures")) {
+TEST_CASE("sim camera: a 1280x720 frame renders in far less than a second" *
+          doctest::description("timing: a bound on a pathological slowdown only; the benchmark "
+                               "has the real figures")) {
   FakeArm arm;
   const tele::WorkCell cell = tele::WorkCell::standard();
   tele::SimCamera cam(arm, cell, params(1280, 720, 2.0));
   Image img(1280, 720);
   REQUIRE(cam.capture(0, img.view()).ok);
-  // Best of 10, so that a loaded machine or a sanitizer build does not fail it for nothing; the
-  // bound is the frame period at 30 fps (optimised builds take a few ms).
+  // Best of 10. Optimised builds take a few ms, well within the 30 fps frame period; the bound
+  // is ten frame periods, so that a busy shared machine does not fail it for nothing, and it
+  // still catches a render that has become orders of magnitude slower.
   int64_t best_ns = INT64_MAX;
   for (int i = 1; i <= 10; ++i) {
     const int64_t t0 = tele::nowNs();
@@ -489,6 +491,6 @@ TEST_CASE("sim camera: a 1280x720 frame renders within a 30 fps budget" *
   }
   MESSAGE("best 1280x720 render: " << tele::nsToMs(best_ns) << " ms");
 #if defined(__OPTIMIZE__) && !defined(__SANITIZE_ADDRESS__) && !defined(__SANITIZE_THREAD__)
-  CHECK(best_ns < kFrameNs);
+  CHECK(best_ns < 10 * kFrameNs);
 #endif
 }

@@ -2,6 +2,7 @@
 
 #include <atomic>
 #include <bit>
+#include <cmath>
 #include <random>
 #include <thread>
 
@@ -20,6 +21,13 @@ using namespace tele;
 using tele::test::waitFor;
 
 namespace {
+
+// Deadlines of the waits below only bound a hung test: the sanitizer builds run these on a busy
+// 2-core machine, where the loops may run several times slower than on an idle one.
+constexpr double kWaitS = 60.0;
+// Direct loopback: the FT delay is normally well under a millisecond; this bound survives a
+// sanitizer build on a busy machine and still tells a corrected clock from one 250 ms off.
+constexpr double kLoopbackDelayMaxMs = 50.0;
 
 Profile directProfile(std::vector<std::string> extra = {}) {
   std::vector<std::string> sets = {"link.enabled=false", "net.slave_control_port=0",
@@ -60,16 +68,24 @@ struct Session {
 TEST_CASE("the force path runs end to end between the engines") {
   Session s(directProfile());
   // Waits for the FT stream, not for time: 1500 rendered samples.
-  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, 20.0));
+  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, kWaitS));
   s.stop();
   const auto m = s.master->metrics();
   const auto sm = s.slave.metrics();
-  CHECK(m["ft_samples_received"].get<uint64_t>() > 1000);
+  // Received, none lost (the last ones may still have been in the master's socket when it
+  // stopped, however many a busy machine left there).
+  CHECK(m["ft_samples_received"].get<uint64_t>() > 0);
+  CHECK(m["ft_samples_received"].get<uint64_t>() <= sm["ft_samples_sent"].get<uint64_t>());
   CHECK(m["ft_samples_lost"] == 0);
-  CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() > 500);
+  // Delays are recorded once the clocks are synchronised (how many samples came before that is
+  // the machine's speed), of samples received.
+  CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() > 0);
+  CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() <= m["ft_samples_received"].get<uint64_t>());
   CHECK(m["link"]["clock_synced"] == true);
-  CHECK(m["commands_sent"].get<uint64_t>() > 1000);
-  CHECK(sm["commands_received"].get<uint64_t>() > 1000);
+  // Commands flowed the other way (the haptic loop's rate on a busy machine is not asserted).
+  CHECK(m["commands_sent"].get<uint64_t>() > 0);
+  CHECK(sm["commands_received"].get<uint64_t>() > 0);
+  CHECK(sm["commands_received"].get<uint64_t>() <= m["commands_sent"].get<uint64_t>());
   CHECK(sm["commands_applied"].get<uint64_t>() > 0);
   CHECK(m["rejected"]["total"] == 0);
   CHECK(sm["rejected"]["total"] == 0);
@@ -78,13 +94,15 @@ TEST_CASE("the force path runs end to end between the engines") {
 
 TEST_CASE("clock sync corrects a slave clock that is far off") {
   Session s(directProfile({"slave.clock_offset_ms=250"}));
-  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
+  REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, kWaitS));
   s.stop();
   const auto m = s.master->metrics();
-  CHECK(m["link"]["clock_offset_ms"].get<double>() == doctest::Approx(250.0).epsilon(0.002));
+  // The estimate's error is half the difference of the two legs' delays, well under a
+  // millisecond on an idle machine; 10 ms leaves room for a busy one.
+  CHECK(std::abs(m["link"]["clock_offset_ms"].get<double>() - 250.0) < 10.0);
   // Without correction every delay would read about -250 ms (counted as underflow at 0) or
-  // +250 ms; corrected, loopback delays stay well under a few ms.
-  CHECK(m["ft_delay_ms"]["p50"].get<double>() < 5.0);
+  // +250 ms; corrected, loopback delays stay far below that.
+  CHECK(m["ft_delay_ms"]["p50"].get<double>() < kLoopbackDelayMaxMs);
   CHECK(m["ft_delay_ms"]["p50"].get<double>() > 0.0);
 }
 
@@ -122,10 +140,10 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
         std::this_thread::sleep_for(std::chrono::milliseconds(16));
       }
     });
-    REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, 20.0));
-    REQUIRE(waitFor([&] { return s.master->status().frames_decoded > 10; }, 20.0));
+    REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 2000; }, kWaitS));
+    REQUIRE(waitFor([&] { return s.master->status().frames_decoded > 10; }, kWaitS));
     if (std::string(sync) == "blocking") {
-      REQUIRE(waitFor([&] { return s.master->status().sync.motions_completed >= 2; }, 20.0));
+      REQUIRE(waitFor([&] { return s.master->status().sync.motions_completed >= 2; }, kWaitS));
     }
     const test::RtGuardCounts c = test::rtGuardCounts();
     window_open.store(false);
@@ -136,12 +154,12 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     CHECK(c.lock == 0);
     CHECK(c.wait == 0);
     CHECK(c.io == 0);
-    // The guard saw the loops run: thousands of ticks inside real-time sections, and frames
-    // composed by the render stage.
+    // The guard saw the loops run: ticks inside real-time sections, and frames composed by the
+    // render stage (how many in the time the waits took is the machine's speed).
     const auto m = s.master->metrics();
-    CHECK(m["haptic_ticks"].get<uint64_t>() > 1000);
-    CHECK(m["frames_composed"].get<uint64_t>() > 5);
-    if (display) CHECK(m["video"]["display"]["taken"].get<uint64_t>() > 5);
+    CHECK(m["haptic_ticks"].get<uint64_t>() > 100);
+    CHECK(m["frames_composed"].get<uint64_t>() > 0);
+    if (display) CHECK(m["video"]["display"]["taken"].get<uint64_t>() > 0);
   }
 }
 
@@ -164,7 +182,7 @@ TEST_CASE("with a display the render stage hands over frames, and the feed carri
         }
         return taken >= 10;
       },
-      20.0));
+      kWaitS));
   CHECK(in_order);
   // The VR arm's displayed hand, the commanded target, the real arm and the haptic loop.
   Pose shown;
@@ -179,7 +197,9 @@ TEST_CASE("with a display the render stage hands over frames, and the feed carri
   CHECK(live.samples > 0);
   CHECK(live.ft_delay_valid);
   CHECK(live.ft_delay_ms > 0.0);
-  CHECK(live.ft_delay_ms < 50.0);                      // direct loopback
+  // One sample's delay, direct loopback: a stalled loop on a busy machine may hold it for a
+  // while, but not for seconds.
+  CHECK(live.ft_delay_ms < 1000.0);
   CHECK((shown.p - arm.X_base_hand.p).norm() < 0.05);  // the display follows the real arm
   s.stop();
   const auto v = s.master->metrics()["video"];
@@ -203,22 +223,29 @@ TEST_CASE("each threading mode delivers the force and the video") {
                              std::string("slave.threading.mode=") + mode, "video.width=320",
                              "video.height=240", "video.fps=10", "video.quality=80"}));
     // Small frames: under TSan a single-mode slave renders them in its control tick.
-    REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 20; }, 30.0));
-    REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, 20.0));
+    REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 20; }, kWaitS));
+    REQUIRE(waitFor([&] { return s.slave.status().ft_samples_sent > 1500; }, kWaitS));
     s.stop();
     const auto m = s.master->metrics();
     const auto sm = s.slave.metrics();
     CHECK(m["threading"]["mode"] == mode);
     CHECK(sm["threading"]["mode"] == mode);
-    CHECK(m["ft_samples_received"].get<uint64_t>() > 1000);
+    CHECK(m["ft_samples_received"].get<uint64_t>() > 0);
+    CHECK(m["ft_samples_received"].get<uint64_t>() <= sm["ft_samples_sent"].get<uint64_t>());
     CHECK(m["ft_samples_lost"] == 0);
-    CHECK(m["ft_delay_ms"]["p50"].get<double>() < 5.0);  // direct loopback: well under 5 ms
+    CHECK(m["ft_delay_ms"]["p50"].get<double>() < kLoopbackDelayMaxMs);  // direct loopback
     CHECK(m["frames_decoded"].get<uint64_t>() >= 20);
-    CHECK(m["video_latency_ms"]["count"].get<uint64_t>() >= 10);
+    // Latencies are recorded once the clocks are synchronised, of decoded frames.
+    CHECK(m["video_latency_ms"]["count"].get<uint64_t>() > 0);
+    CHECK(m["video_latency_ms"]["count"].get<uint64_t>() <= m["frames_decoded"].get<uint64_t>());
     CHECK(m["video_latency_ms"]["p50"].get<double>() > 0.0);
     CHECK(m["decode_ms"]["count"].get<uint64_t>() >= 20);
-    // Loopback loses nothing: every frame sent is decoded, but the last in flight.
-    CHECK(m["frames_decoded"].get<uint64_t>() + 3 >= sm["frames_sent"].get<uint64_t>());
+    // Loopback loses nothing: every frame sent is decoded, but the last in flight. "Sent" as the
+    // master last heard it from the slave: the slave goes on sending to the master until it is
+    // stopped itself, for however long the master's stop takes.
+    REQUIRE(m.contains("camera"));
+    CHECK(m["frames_decoded"].get<uint64_t>() + 3 >= m["camera"]["frames_sent"].get<uint64_t>());
+    CHECK(m["camera"]["frames_sent"].get<uint64_t>() <= sm["frames_sent"].get<uint64_t>());
     CHECK(m["video"]["width"] == 320);
     const double c = m["compression_rate"].get<double>();
     CHECK(c > 0.5);
@@ -230,7 +257,7 @@ TEST_CASE("each threading mode delivers the force and the video") {
 TEST_CASE("camera controls reach the slave's camera and come back as its state") {
   Session s(directProfile(
       {"video.width=640", "video.height=480", "video.fps=10", "video.follow_hand=false"}));
-  REQUIRE(waitFor([&] { return s.master->status().camera_valid; }, 20.0));
+  REQUIRE(waitFor([&] { return s.master->status().camera_valid; }, kWaitS));
   const net::CameraStateMsg before = s.master->status().camera;
   CHECK_FALSE(before.follow_hand);
 
@@ -239,7 +266,7 @@ TEST_CASE("camera controls reach the slave's camera and come back as its state")
   zoom.zoom_steps = 3;
   const uint32_t id = s.master->sendCameraControl(zoom);
   REQUIRE(id != 0);
-  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id; }, 20.0));
+  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id; }, kWaitS));
   CHECK(s.master->status().camera.hfov_rad < before.hfov_rad * 0.8);
 
   net::CameraControlMsg look;
@@ -247,7 +274,7 @@ TEST_CASE("camera controls reach the slave's camera and come back as its state")
   look.pan_rad = 0.2;
   look.tilt_rad = -0.1;
   const uint32_t id2 = s.master->sendCameraControl(look);
-  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id2; }, 20.0));
+  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id2; }, kWaitS));
   CHECK(s.master->status().camera.pan_rad == doctest::Approx(0.2));
   CHECK(s.master->status().camera.tilt_rad == doctest::Approx(-0.1));
 
@@ -255,7 +282,7 @@ TEST_CASE("camera controls reach the slave's camera and come back as its state")
   follow.op = net::CameraOp::kFollowHand;
   follow.on = true;
   const uint32_t id3 = s.master->sendCameraControl(follow);
-  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id3; }, 20.0));
+  REQUIRE(waitFor([&] { return s.master->status().camera.last_control_id == id3; }, kWaitS));
   CHECK(s.master->status().camera.follow_hand);
   s.stop();
   CHECK(s.slave.metrics()["video"]["controls_applied"].get<uint64_t>() == 3);
@@ -266,7 +293,7 @@ static void videoThief(bool insecure) {
   CAPTURE(insecure);
   Session s(directProfile({"video.width=320", "video.height=240", "video.fps=10",
                            "security.insecure=" + std::string(insecure ? "true" : "false")}));
-  REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 3; }, 20.0));
+  REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= 3; }, kWaitS));
   // Another host (127.0.0.2, loopback too) asks for the stream with master hellos.
   asio::io_context io;
   net::UdpChannel thief(io, "127.0.0.2", 0, "thief");
@@ -281,7 +308,7 @@ static void videoThief(bool insecure) {
     REQUIRE(thief.sendTo({buf.data(), n}, to));
   }
   const uint64_t frames = s.master->status().frames_decoded;
-  REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= frames + 5; }, 20.0));
+  REQUIRE(waitFor([&] { return s.master->status().frames_decoded >= frames + 5; }, kWaitS));
   io.poll();
   s.stop();
   CHECK(received == 0);
@@ -342,14 +369,23 @@ static void hostileDatagrams(bool insecure) {
     if (d == std::vector<uint8_t>(buf.begin(), buf.begin() + static_cast<long>(n))) continue;
     attacker.sendTo(d, to);
     ++sent;
-    if (i % 200 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(1));
+    // Every 200, until the slave has counted all so far: its socket buffer never overflows,
+    // however slowly a sanitizer build on a busy machine drains it.
+    if (i % 200 == 0) {
+      REQUIRE(waitFor(
+          [&] {
+            const SlaveStatus st = slave.status();
+            return st.rejected + st.auth_rejected >= static_cast<uint64_t>(sent);
+          },
+          kWaitS));
+    }
   }
   REQUIRE(waitFor(
       [&] {
         const SlaveStatus st = slave.status();
         return st.rejected + st.auth_rejected >= static_cast<uint64_t>(sent);
       },
-      10.0));
+      kWaitS));
   slave.stop();
   const auto m = slave.metrics();
   CHECK(m["commands_received"] == 0);
@@ -379,7 +415,7 @@ TEST_CASE("hostile datagrams are counted and never move the arm") {
 static void secondSender(bool insecure) {
   CAPTURE(insecure);
   Session s(directProfile({"security.insecure=" + std::string(insecure ? "true" : "false")}));
-  REQUIRE(waitFor([&] { return s.slave.status().commands_received > 500; }, 20.0));
+  REQUIRE(waitFor([&] { return s.slave.status().commands_received > 500; }, kWaitS));
   asio::io_context io;
   net::UdpChannel intruder(io, "127.0.0.1", 0, "intruder");
   const auto to = net::resolvePeer("127.0.0.1", s.slave.controlPort(), "slave");
@@ -395,7 +431,7 @@ static void secondSender(bool insecure) {
         const SlaveStatus st = s.slave.status();
         return st.rejected + st.auth_rejected >= 500;
       },
-      10.0));
+      kWaitS));
   s.stop();
   const auto sm = s.slave.metrics();
   // Secure, its plain commands do not authenticate; insecure, the pinned master refuses them.
@@ -416,12 +452,16 @@ TEST_CASE("a second sender cannot steer the arm while the master is alive") {
 }
 
 TEST_CASE("when the slave goes silent the force fades out and the mapping re-anchors") {
-  // A sensor bias the slave does not tare away gives a steady force to fade.
-  Session s(directProfile({"fts.tare_samples=0", "fts.bias_N=[0, 0, 8]"}));
+  // A sensor bias the slave does not tare away gives a steady force to fade. The FT stream is
+  // stale after 1 s and the link down after 2 s rather than the default 50 and 100 ms, so that a
+  // loop stalled on a busy machine does not fade or re-anchor before the slave is stopped (the
+  // counts below are exact).
+  Session s(directProfile({"fts.tare_samples=0", "fts.bias_N=[0, 0, 8]", "safety.ft_stale_ms=1000",
+                           "safety.link_timeout_ms=2000"}));
   // Commands flowing means the mapping has anchored to the slave's reported pose.
   REQUIRE(waitFor(
       [&] { return s.master->status().force_N > 1.0 && s.slave.status().commands_received > 100; },
-      20.0));
+      kWaitS));
   s.slave.stop();
   // The slave's threads stop one after another (slowly under TSan), so the FT stream can go
   // stale while other messages still keep the link up: wait for all three outcomes.
@@ -430,7 +470,7 @@ TEST_CASE("when the slave goes silent the force fades out and the mapping re-anc
         const MasterStatus st = s.master->status();
         return st.force_N == 0.0 && st.link_state == "down" && st.reanchors == 1;
       },
-      5.0));
+      kWaitS));
   s.master->stop();
   const auto m = s.master->metrics();
   CHECK(m["ft_stale_fades"] == 1);

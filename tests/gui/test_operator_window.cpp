@@ -24,6 +24,11 @@ using namespace tele;
 
 namespace {
 
+// How long a wait for the window, the engines and the camera may take: only a bound on a hung
+// test. Under a sanitizer with other tests running, llvmpipe may draw only a few window frames a
+// second, and the engines' status reaches the window every 10th of them.
+constexpr double kWaitS = 60.0;
+
 // The window's region `r` of a capture (RGB, rows top down, `width` pixels wide).
 video::RgbFrame crop(const std::vector<uint8_t>& rgb, int width, const gui::Rect& r) {
   REQUIRE(rgb.size() >= static_cast<size_t>((r.y + r.h) * width) * 3);
@@ -122,7 +127,7 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
 
   // A camera frame shown, the camera's state in, and the arm at rest (the stylus untouched):
   // two consecutive camera frames differ by the sensor noise only.
-  REQUIRE(s.frames([&] { return s.window->shownFrame() && s.status.camera_valid; }, 30.0));
+  REQUIRE(s.frames([&] { return s.window->shownFrame() && s.status.camera_valid; }, kWaitS));
   video::RgbFrame previous(1280, 720);
   uint64_t previous_seq = 0;
   double still_psnr = 0.0;
@@ -136,7 +141,7 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
         previous_seq = f->sequence();
         return still_psnr > 33.0;
       },
-      30.0));
+      kWaitS));
   MESSAGE("consecutive frames of the arm at rest: PSNR " << still_psnr << " dB");
 
   SUBCASE("the video region is the decoded camera frame, pixel for pixel") {
@@ -166,7 +171,7 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
     // The slave applied it: its camera reports the narrower view and the control's id.
     REQUIRE(s.frames(
         [&] { return s.status.camera.last_control_id == 1 && s.status.camera.hfov_rad < hfov0; },
-        10.0));
+        kWaitS));
     // Then a frame captured with the new zoom reaches the window, and it is another image.
     double zoomed_psnr = 100.0;
     REQUIRE(s.frames(
@@ -176,7 +181,7 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
           zoomed_psnr = video::psnrDb(*f, previous);
           return zoomed_psnr < still_psnr - 8.0;
         },
-        10.0));
+        kWaitS));
     MESSAGE("zoomed frame against the frame before the click: PSNR " << zoomed_psnr << " dB");
     const std::vector<uint8_t>& px = s.capture();
     CHECK(std::isinf(video::psnrDb(crop(px, 1920, l.video), *s.window->shownFrame())));
@@ -205,7 +210,7 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
     CHECK(s.stylus.state().X_device_stylus.p.norm() > 0.01);  // 6 cm / position scale 3
     // The VR arm follows (predictive display), the real arm too; the readout with them.
     REQUIRE(s.frames([&] { return (s.window->shownJointsDeg() - q0).cwiseAbs().maxCoeff() > 2.0; },
-                     10.0));
+                     kWaitS));
     const video::RgbFrame readout1 = crop(s.capture(), 1920, l.joints);
     CHECK(video::psnrDb(readout1, readout0) < 40.0);  // the digits changed
     net::ArmStateMsg real1;
@@ -214,13 +219,13 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
           return s.master->display().arm_state.read(real1) &&
                  (real1.X_base_hand.p - real0.X_base_hand.p).norm() > 0.03;
         },
-        10.0));
+        kWaitS));
   }
 }
 
 TEST_CASE("the E-STOP button and the E key engage the slave's e-stop; Clear and shift+E clear it") {
   GuiSession s({"video.enabled=false"});
-  REQUIRE(s.frames([&] { return s.status.safety_valid && s.status.link_state == "up"; }, 30.0));
+  REQUIRE(s.frames([&] { return s.status.safety_valid && s.status.link_state == "up"; }, kWaitS));
   CHECK_FALSE(s.status.estop_engaged);
   auto click = [&](const char* label) {
     const gui::Rect b = s.window->buttonRect(label);
@@ -232,7 +237,7 @@ TEST_CASE("the E-STOP button and the E key engage the slave's e-stop; Clear and 
   auto engaged = [&](bool want) {
     return s.frames(
         [&] { return s.status.estop_engaged == want && s.slave->status().estop_engaged == want; },
-        10.0);
+        kWaitS);
   };
   click("E-STOP");
   REQUIRE(engaged(true));

@@ -183,8 +183,9 @@ TEST_CASE("the relay forwards both ways over loopback with the configured delay"
       std::this_thread::sleep_for(std::chrono::milliseconds(2));
     }
   });
-  // Bounded: io.run returns when all 50 came back or the guard timer fires.
-  asio::steady_timer guard(io, std::chrono::seconds(10));
+  // Bounded: io.run returns when all 50 came back or the guard timer fires (a bound on a hung
+  // test only: a sanitizer build on a busy machine may take its time).
+  asio::steady_timer guard(io, std::chrono::seconds(60));
   guard.async_wait([&](asio::error_code ec) {
     if (!ec) io.stop();
   });
@@ -226,29 +227,40 @@ TEST_CASE("foreign senders cannot divert the way back to the master") {
     ++at_slave;
     slave.sendTo(d, from);  // every datagram answered
   });
-  master.startReceiving(
-      [&](std::span<const uint8_t>, const PeerAddress&, int64_t) { ++at_master; });
+  // Run until the master has every reply (or a guard that only bounds a hung test fires), rather
+  // than for a fixed time a busy machine may not be done in.
+  constexpr int kReplies = 61;
+  master.startReceiving([&](std::span<const uint8_t>, const PeerAddress&, int64_t) {
+    if (++at_master == kReplies) io.stop();
+  });
   intruder.startReceiving(
       [&](std::span<const uint8_t>, const PeerAddress&, int64_t) { ++at_intruder; });
-  // The master speaks first, then the intruder floods with foreign and forged-looking datagrams.
+  // The master speaks first, then the intruder floods with foreign and forged-looking datagrams;
+  // the master speaks just before each of the intruder's, so it is never silent long enough to
+  // be taken over, however late the timer fires.
   const uint8_t hello[6] = {'T', 'E', 'L', 'E', kProtocolVersion, 0};
   master.sendTo(hello, link_addr);
   asio::steady_timer t1(io, std::chrono::milliseconds(50));
   t1.async_wait([&](asio::error_code) {
     const uint8_t junk[3] = {1, 2, 3};
     for (int i = 0; i < 20; ++i) {
+      master.sendTo(hello, link_addr);
       intruder.sendTo(junk, link_addr);
       intruder.sendTo(hello, link_addr);  // tele-looking, but the master is not silent
-      master.sendTo(hello, link_addr);
     }
   });
-  asio::steady_timer t2(io, std::chrono::milliseconds(300));
-  t2.async_wait([&](asio::error_code) { io.stop(); });
+  asio::steady_timer guard(io, std::chrono::seconds(60));
+  guard.async_wait([&](asio::error_code ec) {
+    if (!ec) io.stop();
+  });
   io.run();
+  // A moment more, for anything extra or misrouted still on its way.
+  io.restart();
+  io.run_for(std::chrono::milliseconds(100));
   relay.stop();
   relay_thread.join();
-  CHECK(at_slave == 61);
-  CHECK(at_master == 61);  // every reply, the intruder's included, went to the master
+  CHECK(at_slave == kReplies);
+  CHECK(at_master == kReplies);  // every reply, the intruder's included, went to the master
   CHECK(at_intruder == 0);
 }
 

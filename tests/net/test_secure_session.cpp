@@ -358,3 +358,38 @@ TEST_CASE("seal and open of data allocate nothing and take no lock") {
   CHECK(test::rtGuardCounts().total() == 0);
   CHECK(p.resp.metrics()["opened"] == 1001);
 }
+
+TEST_CASE("a 3 s round trip: one handshake, no rekey while the first datagrams cross") {
+  // 1.5 s each way; the rekey silence (100 ms) is far below the round trip.
+  constexpr int64_t kOneWay = 1500 * kMs;
+  Pair p;
+  const Bytes h = p.hello();
+  // The same Hello is retried every rekey period while no Reply comes; the responder answers
+  // each copy with the same Reply.
+  std::vector<Bytes> copies;
+  for (int64_t t = 0; t < 2 * kOneWay; t += 100 * kMs) {
+    p.now += 100 * kMs;
+    const Bytes again = p.hello();
+    if (!again.empty()) copies.push_back(again);
+  }
+  REQUIRE_FALSE(copies.empty());
+  for (const Bytes& c : copies) CHECK(c == h);
+  const auto r = p.toResp(h);
+  REQUIRE(r.kind == Kind::kReply);
+  REQUIRE(p.toInit(Bytes(r.bytes.begin(), r.bytes.end())).kind == Kind::kConsumed);
+  REQUIRE(p.init.established());
+  // The initiator streams; its first datagram reaches the responder 1.5 s later, the responder's
+  // answer 3 s later. No fresh Hello meanwhile.
+  const Bytes first = Pair::seal(p.init, Pair::plain(1));
+  for (int64_t t = 0; t < 2 * kOneWay; t += 10 * kMs) {
+    p.now += 10 * kMs;
+    CHECK(p.hello().empty());
+  }
+  REQUIRE(p.toResp(first).kind == Kind::kData);
+  REQUIRE(p.toInit(Pair::seal(p.resp, Pair::plain(2))).kind == Kind::kData);
+  // From then on the ordinary rekey silence applies again.
+  p.now += 50 * kMs;
+  CHECK(p.hello().empty());
+  p.now += 60 * kMs;
+  CHECK_FALSE(p.hello().empty());
+}

@@ -4,7 +4,7 @@
 // it with a signal.
 //
 //   tele::test::TestProcess slave("slave", {bin + "/tele-slave", "--status", "0.2"}, "slave.log");
-//   REQUIRE(slave.waitReady(20.0));
+//   REQUIRE(slave.waitReady(120.0));     // a bound on a hung start only
 //   const long rss_kB = slave.rssKb();   // VmRSS from /proc/<pid>/status
 //   CHECK(slave.stop(SIGTERM) == 0);     // its exit code; -N when signal N ended it
 //

@@ -1,6 +1,10 @@
 // Waiting for a condition in a test, with a deadline instead of a sleep-and-hope.
 //
-//   REQUIRE(tele::test::waitFor([&] { return engine.status().ft_samples > 100; }, 20.0));
+//   REQUIRE(tele::test::waitFor([&] { return engine.status().ft_samples > 100; }));
+//
+// The deadline only bounds a hung test. The sanitizer builds run the suite on a busy 2-core
+// machine, several times slower than an idle one: a shorter deadline than the default must
+// still be tens of seconds, never how long the condition takes on an idle machine.
 #pragma once
 
 #include <chrono>

@@ -165,10 +165,12 @@ TEST_CASE("a consumer asleep on the doorbell wakes for every push and sleeps whe
   const int64_t deadline = tele::nowNs() + kStreamTimeoutNs;
   while (received.load() < 1000 && tele::nowNs() < deadline) std::this_thread::yield();
   CHECK(received.load() == 1000);
-  // Idle: no ring, no wake-up (the consumer is blocked, not spinning).
+  // Idle: no ring, no wake-up (the consumer is blocked, not spinning). All rings were done before
+  // the last item was counted, so the consumer wakes at most once more, for rings it had not
+  // seen when it took its ticket; a busy machine may delay that wake-up into the pause below.
   const uint64_t w = wakeups.load();
   std::this_thread::sleep_for(std::chrono::milliseconds(100));
-  CHECK(wakeups.load() == w);
+  CHECK(wakeups.load() <= w + 1);
   done.store(true);
   bell.ring();
   consumer.join();

@@ -7,7 +7,10 @@
 // direction (crypto_kx). The initiator switches at once; the responder switches when the first
 // datagram sealed under the new keys arrives, so a replayed Hello never displaces a session.
 // A fresh handshake runs whenever the initiator has heard nothing authentic for the rekey
-// silence (the peer restarted, or the link was down), so every reconnect is rekeyed.
+// silence (the peer restarted, or the link was down), so every reconnect is rekeyed. Right after
+// a Reply that silence is lengthened by the handshake's own duration, since the responder's first
+// datagram under the new session comes a round trip later: handshakes complete on any link whose
+// round trip is below the Hello's lifetime (5 s).
 //
 // Secure datagrams (all integers little-endian):
 //
@@ -176,6 +179,9 @@ class SecureSession {
   int64_t confirmed_wall_ = 0;                        // responder: the current session's Hello time
   std::array<uint8_t, 32> confirmed_eph_{};           // responder: the current session's Hello key
   std::array<uint8_t, kHandshakeSize> last_reply_{};  // initiator: the current session's Reply
+  // Initiator: added to the rekey silence from a Reply until the peer's first datagram under the
+  // session it confirmed (the handshake's duration, at least one round trip).
+  int64_t confirm_grace_ns_ = 0;
 
   std::array<TxSlot, 2> tx_;
   std::atomic<uint32_t> tx_active_{0};
