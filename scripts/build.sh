@@ -7,5 +7,7 @@ dir=${1:-build}
 shift || true
 generator=()
 command -v ninja >/dev/null && generator=(-G Ninja)
-cmake -S . -B "$dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo -DTELE_WERROR=ON "$@" >/dev/null
+source scripts/ccache.sh
+cmake -S . -B "$dir" "${generator[@]}" "${ccache_args[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DTELE_WERROR=ON "$@" >/dev/null
 cmake --build "$dir" -j2

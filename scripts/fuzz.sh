@@ -15,7 +15,8 @@ out=$dir/fuzz-out
 
 generator=()
 command -v ninja >/dev/null && generator=(-G Ninja)
-cmake -S . -B "$dir" "${generator[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+source scripts/ccache.sh
+cmake -S . -B "$dir" "${generator[@]}" "${ccache_args[@]}" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
   -DCMAKE_CXX_COMPILER=clang++ -DTELE_FUZZ=ON -DTELE_BUILD_PERF=OFF >/dev/null
 cmake --build "$dir" -j2 --target tele_fuzzers
 

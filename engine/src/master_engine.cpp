@@ -154,6 +154,7 @@ struct MasterEngine::Impl {
     size_t taken = 0;
     while (ft_ring.tryPop(a)) {
       if (fresh) bump(ft_superseded);
+      aligner.taken(t.deadline_ns, a.arrival_ns, a.sample.sensed_ns);
       newest = a;
       fresh = true;
       if (taken < sensed_ns.size()) {
@@ -248,7 +249,7 @@ struct MasterEngine::Impl {
     if (magnitude > peak_force_N.load(std::memory_order_relaxed)) {
       peak_force_N.store(magnitude, std::memory_order_relaxed);
     }
-    return aligner.onTick(t.deadline_ns, fresh, newest.arrival_ns);
+    return aligner.onTick();
   }
 
   // The sync mode's gate decides what goes out; the display stage hears of every command sent.
@@ -803,7 +804,7 @@ nlohmann::json MasterEngine::metrics() const {
        {{"enabled", m.aligner.enabled()},
         {"corrections", m.aligner.corrections()},
         {"total_shift_us", nsToUs(m.aligner.totalShiftNs())},
-        {"wait_p10_us", nsToUs(m.aligner.lastWaitP10Ns())}}},
+        {"wait_p50_us", nsToUs(m.aligner.lastWaitP50Ns())}}},
       {"rt_log_dropped", m.rtlog.dropped()},
       {"threading",
        {{"mode", m.p.threading.mode},

@@ -14,41 +14,54 @@ int64_t wrap(int64_t x, int64_t period) {
   if (x >= period / 2) x -= period;
   return x;
 }
+
+// x modulo period, in [0, period).
+int64_t modp(int64_t x, int64_t period) {
+  x %= period;
+  return x < 0 ? x + period : x;
+}
 }  // namespace
 
 PhaseAligner::PhaseAligner(int64_t period_ns, int64_t margin_ns, bool enabled)
     : period_ns_(period_ns), margin_ns_(margin_ns), enabled_(enabled) {}
 
-int64_t PhaseAligner::onTick(int64_t deadline_ns, bool consumed, int64_t arrival_ns) noexcept {
-  if (!enabled_) return 0;
-  if (consumed && n_waits_ < kWindow)
-    waits_[static_cast<size_t>(n_waits_++)] = deadline_ns - arrival_ns;
-  if (++ticks_ < kWindow) return 0;
-  const int n = n_waits_;
+void PhaseAligner::taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed_ns) noexcept {
+  if (!enabled_) return;
+  // The estimate moves half a step up when the delay is above it and half a step down otherwise:
+  // it settles where half the delays are below it.
+  const auto d = static_cast<double>(arrival_ns - sensed_ns);
+  if (delays_seen_++ == 0) delay_p50_ns_ = d;
+  const auto step =
+      static_cast<double>(delays_seen_ <= kStartSamples ? kStartStepNs : kQuantileStepNs);
+  delay_p50_ns_ += step * (d > delay_p50_ns_ ? 0.5 : -0.5);
+  ++n_;
+  // The ticks' phase against the sensing instants: one value on the period's circle (the sender
+  // ticks periodically too), averaged as an angle.
+  const double k = 2.0 * std::numbers::pi / static_cast<double>(period_ns_);
+  const auto x = static_cast<double>(modp(deadline_ns - sensed_ns, period_ns_));
+  phase_c_ += std::cos(k * x);
+  phase_s_ += std::sin(k * x);
+}
+
+int64_t PhaseAligner::onTick() noexcept {
+  if (!enabled_ || ++ticks_ < kWindow) return 0;
+  const int n = n_;
+  const double k = 2.0 * std::numbers::pi / static_cast<double>(period_ns_);
+  const int64_t phase =
+      modp(static_cast<int64_t>(std::llround(std::atan2(phase_s_, phase_c_) / k)), period_ns_);
   ticks_ = 0;
-  n_waits_ = 0;
+  n_ = 0;
+  phase_c_ = phase_s_ = 0.0;
   // Only a stream that feeds (nearly) every tick has a phase to align to.
   if (n < kWindow * 3 / 4) return 0;
 
-  // Circular mean of the waits, then each wait relative to it.
-  const double k = 2.0 * std::numbers::pi / static_cast<double>(period_ns_);
-  double c = 0.0;
-  double s = 0.0;
-  for (int i = 0; i < n; ++i) {
-    c += std::cos(k * static_cast<double>(waits_[static_cast<size_t>(i)]));
-    s += std::sin(k * static_cast<double>(waits_[static_cast<size_t>(i)]));
-  }
-  const auto mean = static_cast<int64_t>(std::atan2(s, c) / k);
-  for (int i = 0; i < n; ++i) {
-    waits_[static_cast<size_t>(i)] = wrap(waits_[static_cast<size_t>(i)] - mean, period_ns_);
-  }
-  const auto p10_it = waits_.begin() + n / 10;
-  std::nth_element(waits_.begin(), p10_it, waits_.begin() + n);
-  const int64_t p10 = mean + *p10_it;
-  last_p10_ns_ = p10;
+  // The tick belongs a margin after the median sample's arrival.
+  const auto p50 = static_cast<int64_t>(std::llround(delay_p50_ns_));
+  last_wait_p50_ns_ = modp(phase - p50, period_ns_);
+  const int64_t target = p50 + margin_ns_;
 
-  // Move the tick so the early arrivals wait `margin`; a positive error means we tick too late.
-  const int64_t error = wrap(p10 - margin_ns_, period_ns_);
+  // A positive error means the ticks come too late after the target.
+  const int64_t error = wrap(phase - target, period_ns_);
   const int64_t deadband = period_ns_ / 50;
   if (std::abs(error) <= deadband) return 0;
   const int64_t max_step = period_ns_ / 5;

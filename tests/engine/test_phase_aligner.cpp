@@ -1,68 +1,133 @@
+#include "tele/engine/phase_aligner.hpp"
+
 #include <doctest/doctest.h>
 
+#include <algorithm>
 #include <random>
-
-#include "tele/engine/phase_aligner.hpp"
+#include <vector>
 
 using tele::PhaseAligner;
 
 namespace {
 
 constexpr int64_t kPeriod = 1'000'000;
+constexpr int64_t kMargin = 100'000;
+constexpr int64_t kDelay = 5'000'000;
 
-// Runs `ticks` ticks of a loop whose samples arrive at phase `arrival_phase` (plus noise); the
-// sample is consumed at the first tick at or after its arrival. Returns the final mean wait.
-double simulate(PhaseAligner& a, int64_t arrival_phase, int ticks, double noise_ns, uint64_t seed) {
+// A 1 kHz stream through the link emulator's jitter: each sample sensed every period, delayed
+// kDelay plus a Gaussian of `sigma_ns` truncated at 3 sigma, order kept (a sample never passes
+// the one before it). Arrival times, sensing at i * kPeriod.
+std::vector<int64_t> arrivals(int count, double sigma_ns, uint64_t seed) {
   std::mt19937_64 rng(seed);
-  std::normal_distribution<double> noise(0.0, noise_ns);
-  int64_t deadline = 10 * kPeriod;
-  int64_t next_arrival = 9 * kPeriod + arrival_phase;
-  double wait_sum = 0;
-  int wait_n = 0;
-  for (int i = 0; i < ticks; ++i) {
-    bool consumed = false;
-    int64_t arrival = 0;
-    while (next_arrival <= deadline) {
-      consumed = true;
-      arrival = next_arrival;
-      next_arrival += kPeriod;
-    }
-    const int64_t noisy = arrival + static_cast<int64_t>(noise_ns > 0 ? noise(rng) : 0.0);
-    if (consumed && i > ticks - 200) {
-      wait_sum += static_cast<double>(deadline - arrival);
-      ++wait_n;
-    }
-    deadline += kPeriod + a.onTick(deadline, consumed, noisy);
+  std::normal_distribution<double> gauss(0.0, 1.0);
+  std::vector<int64_t> a(static_cast<size_t>(count));
+  int64_t last = 0;
+  for (int i = 0; i < count; ++i) {
+    const double j = sigma_ns > 0 ? sigma_ns * std::clamp(gauss(rng), -3.0, 3.0) : 0.0;
+    last = std::max(last, i * kPeriod + kDelay + static_cast<int64_t>(j));
+    a[static_cast<size_t>(i)] = last;
   }
-  return wait_n ? wait_sum / wait_n : -1;
+  return a;
+}
+
+struct Run {
+  std::vector<int64_t> delay;  // sensing to the tick that took the sample, after warm-up
+  double quantile(double q) const {
+    std::vector<int64_t> d = delay;
+    const auto k = static_cast<size_t>(q * static_cast<double>(d.size() - 1));
+    std::nth_element(d.begin(), d.begin() + static_cast<long>(k), d.end());
+    return static_cast<double>(d[k]);
+  }
+};
+
+// Ticks every period starting at `start_phase`, shifted by the aligner; a sample is taken by the
+// first tick at or after its arrival. Delays recorded once `warmup` samples have gone.
+Run simulate(PhaseAligner& a, const std::vector<int64_t>& arrive, int64_t start_phase,
+             size_t warmup) {
+  Run r;
+  int64_t deadline = kDelay + start_phase;
+  size_t next = 0;
+  while (next < arrive.size()) {
+    while (next < arrive.size() && arrive[next] <= deadline) {
+      const int64_t sensed = static_cast<int64_t>(next) * kPeriod;
+      a.taken(deadline, arrive[next], sensed);
+      if (next >= warmup) r.delay.push_back(deadline - sensed);
+      ++next;
+    }
+    deadline += kPeriod + a.onTick();
+  }
+  return r;
+}
+
+// The single-thread loop's reference: a tick whose phase is arbitrary (there it cannot see the
+// arrivals), the delays pooled over phases spread across the period.
+Run anyPhase(const std::vector<int64_t>& arrive) {
+  Run pooled;
+  for (int64_t phase = 0; phase < kPeriod; phase += kPeriod / 20) {
+    PhaseAligner off(kPeriod, kMargin, false);
+    const Run r = simulate(off, arrive, phase, 0);
+    pooled.delay.insert(pooled.delay.end(), r.delay.begin(), r.delay.end());
+  }
+  return pooled;
 }
 
 }  // namespace
 
-TEST_CASE("the tick moves to just after the samples, from any starting phase") {
+TEST_CASE("a steady stream: the tick moves to a margin after the samples, from any phase") {
+  const auto arrive = arrivals(8000, 0.0, 1);
   for (int64_t phase : {10'000, 250'000, 500'000, 750'000, 990'000}) {
-    PhaseAligner a(kPeriod, 100'000, true);
-    const double wait = simulate(a, phase, 5000, 0.0, 1);
-    INFO("arrival phase " << phase);
-    CHECK(wait == doctest::Approx(100'000).epsilon(0.25));
+    PhaseAligner a(kPeriod, kMargin, true);
+    const Run r = simulate(a, arrive, phase, 4000);
+    INFO("start phase " << phase);
+    CHECK(r.quantile(0.5) - kDelay == doctest::Approx(kMargin).epsilon(0.25));
+    CHECK(r.quantile(0.99) - kDelay == doctest::Approx(kMargin).epsilon(0.25));
     CHECK(a.corrections() > 0);
   }
 }
 
-TEST_CASE("noisy arrivals keep the early ones at the margin") {
-  PhaseAligner a(kPeriod, 100'000, true);
-  const double wait = simulate(a, 400'000, 8000, 30'000.0, 2);
-  // The 10th percentile waits about the margin, so the mean wait is margin + ~1.3 sigma.
-  CHECK(wait > 100'000);
-  CHECK(wait < 200'000);
+TEST_CASE("a little jitter: the median sample waits the margin") {
+  const auto arrive = arrivals(8000, 30'000.0, 2);
+  PhaseAligner a(kPeriod, kMargin, true);
+  const Run r = simulate(a, arrive, 400'000, 4000);
+  CHECK(r.quantile(0.5) - kDelay == doctest::Approx(kMargin).epsilon(0.3));
+  CHECK(a.lastWaitP50Ns() == doctest::Approx(kMargin).epsilon(0.3));
+}
+
+TEST_CASE("jitter wider than the period: the median earlier than at an arbitrary phase") {
+  // The default profile's 0.5 ms and a 2 ms jitter, order kept: the arrivals spread over more
+  // than a period. Whatever phase the ticks take, each quantile's delay is its network delay
+  // rounded up to a tick; the aligner puts the median's a margin after it, an arbitrary phase
+  // half a period on average. The tail waits up to a period, half a period more than at an
+  // arbitrary phase on average.
+  for (double sigma : {500'000.0, 2'000'000.0}) {
+    for (uint64_t seed : {3, 4, 5}) {
+      CAPTURE(sigma);
+      CAPTURE(seed);
+      const auto arrive = arrivals(12000, sigma, seed);
+      PhaseAligner a(kPeriod, kMargin, true);
+      const Run aligned = simulate(a, arrive, 0, 4000);
+      const Run any = anyPhase(arrive);
+      MESSAGE("sigma " << sigma / 1e6 << " ms: p50 aligned " << aligned.quantile(0.5) / 1e6
+                       << " any phase " << any.quantile(0.5) / 1e6 << "; p99 aligned "
+                       << aligned.quantile(0.99) / 1e6 << " any phase "
+                       << any.quantile(0.99) / 1e6);
+      CHECK(aligned.quantile(0.5) <= any.quantile(0.5));
+      CHECK(aligned.quantile(0.99) <= any.quantile(0.99) + kPeriod / 2);
+      CHECK(a.corrections() > 0);
+    }
+  }
 }
 
 TEST_CASE("disabled, or fed by a sparse stream, it never shifts") {
-  PhaseAligner off(kPeriod, 100'000, false);
-  CHECK(simulate(off, 500'000, 2000, 0.0, 3) == doctest::Approx(500'000));
+  const auto arrive = arrivals(4000, 0.0, 6);
+  PhaseAligner off(kPeriod, kMargin, false);
+  const Run r = simulate(off, arrive, 500'000, 0);
+  CHECK(r.quantile(0.5) - kDelay == doctest::Approx(500'000));
   CHECK(off.corrections() == 0);
-  PhaseAligner sparse(kPeriod, 100'000, true);
-  for (int i = 0; i < 5000; ++i)
-    CHECK(sparse.onTick(i * kPeriod, i % 2 == 0, i * kPeriod - 300'000) == 0);
+  PhaseAligner sparse(kPeriod, kMargin, true);
+  for (int i = 0; i < 5000; ++i) {
+    if (i % 2 == 0) sparse.taken(i * kPeriod, i * kPeriod - 300'000, i * kPeriod - 5'300'000);
+    CHECK(sparse.onTick() == 0);
+  }
   CHECK(sparse.corrections() == 0);
 }

@@ -1,44 +1,62 @@
 // Aligns a periodic loop's phase to the arrivals of a stream of the same rate.
 //
 // The master's haptic tick and the slave's FT samples both run at 1 kHz on unrelated phases, so
-// without alignment an FT sample waits a fixed but arbitrary 0..1 ms for the tick that renders
-// it. The aligner watches how long each consumed sample waited (tick deadline minus arrival),
-// and every kWindow ticks nudges the loop's phase so that the 10th percentile of that wait is
-// `margin`: the tick comes just after the samples, whatever the phase was. Waits are treated as
-// angles on the period's circle, so a cluster straddling the tick is handled. Real-time safe.
+// an FT sample waits for the tick that renders it. The sample's delay to the force is its
+// network delay d (arrival minus sensing) rounded up to the tick grid, and rounding up is
+// monotone: the median delay is the median d rounded up. The aligner tracks the median d over
+// the samples taken (superseded ones too) with a stochastic-approximation estimator (each sample
+// moves it a step towards itself: steady under the bursts an order-keeping jitter makes) and
+// every kWindow ticks moves the ticks to `margin` after it. A steady stream then waits about the
+// margin; a jittered one has its median served at the margin and its tail waits at most a period.
+// (Aligning to the early arrivals instead, as a 10th percentile did, left the median of a stream
+// jittered by more than a period waiting most of one.) Real-time safe.
+//
+//   PhaseAligner aligner(1'000'000, 100'000, true);
+//   // per sample taken in a tick:  aligner.taken(tick.deadline_ns, arrival_ns, sensed_ns);
+//   // once per tick:               deadline_shift_ns = aligner.onTick();
 #pragma once
 
-#include <array>
 #include <cstdint>
 
 namespace tele {
 
 class PhaseAligner {
  public:
-  static constexpr int kWindow = 64;
+  static constexpr int kWindow = 256;                // ticks between corrections
+  static constexpr int64_t kQuantileStepNs = 5'000;  // the estimate's step per sample
+  static constexpr int64_t kStartStepNs = 20'000;    // the same while the first samples come
+  static constexpr int kStartSamples = 2048;
 
   PhaseAligner(int64_t period_ns, int64_t margin_ns, bool enabled);
 
-  // Once per tick: `consumed` says whether a new sample was rendered, `arrival_ns` when it came
-  // in. Returns the phase shift (ns) to add to later deadlines. Real-time safe.
-  int64_t onTick(int64_t deadline_ns, bool consumed, int64_t arrival_ns) noexcept;
+  // One sample taken in the tick due at `deadline_ns`: when it arrived (this loop's clock) and
+  // when it was sensed (the sender's clock; a constant offset does not matter). Real-time safe.
+  void taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed_ns) noexcept;
+  // Once per tick, after its samples: the phase shift (ns) to add to later deadlines.
+  // Real-time safe.
+  int64_t onTick() noexcept;
 
   [[nodiscard]] bool enabled() const noexcept { return enabled_; }
   [[nodiscard]] int64_t totalShiftNs() const noexcept { return total_shift_ns_; }
   [[nodiscard]] uint64_t corrections() const noexcept { return corrections_; }
-  // 10th percentile of the wait in the last full window (ns).
-  [[nodiscard]] int64_t lastWaitP10Ns() const noexcept { return last_p10_ns_; }
+  // At the last correction: how long the median sample waited from arrival to its tick (ns).
+  [[nodiscard]] int64_t lastWaitP50Ns() const noexcept { return last_wait_p50_ns_; }
 
  private:
   int64_t period_ns_;
   int64_t margin_ns_;
   bool enabled_;
-  std::array<int64_t, kWindow> waits_{};
-  int n_waits_ = 0;
+  // The network delay's (arrival - sensed) median, estimated; and the ticks' phase against the
+  // sensing instants (deadline - sensed) summed on the unit circle this window.
+  int64_t delays_seen_ = 0;
+  double delay_p50_ns_ = 0.0;
+  int n_ = 0;  // samples this window
+  double phase_c_ = 0.0;
+  double phase_s_ = 0.0;
   int ticks_ = 0;
   int64_t total_shift_ns_ = 0;
   uint64_t corrections_ = 0;
-  int64_t last_p10_ns_ = 0;
+  int64_t last_wait_p50_ns_ = 0;
 };
 
 }  // namespace tele
