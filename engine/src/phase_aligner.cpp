@@ -30,10 +30,11 @@ void PhaseAligner::taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed
   // The estimate moves half a step up when the delay is above it and half a step down otherwise:
   // it settles where half the delays are below it.
   const auto d = static_cast<double>(arrival_ns - sensed_ns);
-  if (delays_seen_++ == 0) delay_p50_ns_ = d;
+  if (delays_seen_++ == 0) delay_p50_ns_ = delay_p99_ns_ = d;
   const auto step =
       static_cast<double>(delays_seen_ <= kStartSamples ? kStartStepNs : kQuantileStepNs);
   delay_p50_ns_ += step * (d > delay_p50_ns_ ? 0.5 : -0.5);
+  delay_p99_ns_ += step * (d > delay_p99_ns_ ? 0.99 : -0.01);
   ++n_;
   // The ticks' phase against the sensing instants: one value on the period's circle (the sender
   // ticks periodically too), averaged as an angle.
@@ -55,10 +56,17 @@ int64_t PhaseAligner::onTick() noexcept {
   // Only a stream that feeds (nearly) every tick has a phase to align to.
   if (n < kWindow * 3 / 4) return 0;
 
-  // The tick belongs a margin after the median sample's arrival.
+  // The tick belongs a margin after the median sample's arrival, unless a tick a margin after
+  // the 99th percentile's costs the median at most a quarter of a period: then that one, which
+  // serves the tail too (a tick after the median leaves the tail waiting up to a period).
   const auto p50 = static_cast<int64_t>(std::llround(delay_p50_ns_));
+  const auto p99 = std::max(p50, static_cast<int64_t>(std::llround(delay_p99_ns_)));
   last_wait_p50_ns_ = modp(phase - p50, period_ns_);
-  const int64_t target = p50 + margin_ns_;
+  const int64_t cost = modp(p99 - p50, period_ns_);
+  const int64_t hysteresis = period_ns_ / 20;
+  if (!serve_p99_ && cost < period_ns_ / 4 - hysteresis) serve_p99_ = true;
+  if (serve_p99_ && cost > period_ns_ / 4 + hysteresis) serve_p99_ = false;
+  const int64_t target = (serve_p99_ ? p99 : p50) + margin_ns_;
 
   // A positive error means the ticks come too late after the target.
   const int64_t error = wrap(phase - target, period_ns_);

@@ -85,12 +85,15 @@ TEST_CASE("a steady stream: the tick moves to a margin after the samples, from a
   }
 }
 
-TEST_CASE("a little jitter: the median sample waits the margin") {
+TEST_CASE("a little jitter: the tick serves the 99th percentile, the median waits a little more") {
+  // A 30 us jitter: serving the tail costs the median 2.3 sigma, well under a quarter period.
   const auto arrive = arrivals(8000, 30'000.0, 2);
   PhaseAligner a(kPeriod, kMargin, true);
   const Run r = simulate(a, arrive, 400'000, 4000);
-  CHECK(r.quantile(0.5) - kDelay == doctest::Approx(kMargin).epsilon(0.3));
-  CHECK(a.lastWaitP50Ns() == doctest::Approx(kMargin).epsilon(0.3));
+  CHECK(r.quantile(0.99) - kDelay < kMargin + 3 * 30'000 + kPeriod / 50);
+  CHECK(r.quantile(0.5) - kDelay < kMargin + 3 * 30'000 + kPeriod / 50);
+  CHECK(r.quantile(0.5) - kDelay > kMargin);
+  CHECK(a.spreadNs() == doctest::Approx(2.33 * 30'000).epsilon(0.3));
 }
 
 TEST_CASE("jitter wider than the period: the median earlier than at an arbitrary phase") {
@@ -112,7 +115,7 @@ TEST_CASE("jitter wider than the period: the median earlier than at an arbitrary
                        << aligned.quantile(0.99) / 1e6 << " any phase "
                        << any.quantile(0.99) / 1e6);
       CHECK(aligned.quantile(0.5) <= any.quantile(0.5));
-      CHECK(aligned.quantile(0.99) <= any.quantile(0.99) + kPeriod / 2);
+      CHECK(aligned.quantile(0.99) <= any.quantile(0.99));
       CHECK(a.corrections() > 0);
     }
   }

@@ -175,9 +175,9 @@ struct MasterConfig {
   double force_scale = 0.25;
   double max_force_N = 3.3;
   double max_force_rate_N_per_s = 2000.0;
-  bool phase_align = true;         // align the haptic tick to the FT stream's arrival phase
-  double phase_margin_us = 50.0;   // tick this long after the median arrival
-  int command_divider = 1;         // send a command every N haptic ticks
+  bool phase_align = true;        // align the haptic tick to the FT stream's arrival phase
+  double phase_margin_us = 50.0;  // tick this long after the median arrival
+  int command_divider = 1;        // send a command every N haptic ticks
 };
 
 struct SlaveConfig {

@@ -3,13 +3,15 @@
 // The master's haptic tick and the slave's FT samples both run at 1 kHz on unrelated phases, so
 // an FT sample waits for the tick that renders it. The sample's delay to the force is its
 // network delay d (arrival minus sensing) rounded up to the tick grid, and rounding up is
-// monotone: the median delay is the median d rounded up. The aligner tracks the median d over
-// the samples taken (superseded ones too) with a stochastic-approximation estimator (each sample
-// moves it a step towards itself: steady under the bursts an order-keeping jitter makes) and
-// every kWindow ticks moves the ticks to `margin` after it. A steady stream then waits about the
-// margin; a jittered one has its median served at the margin and its tail waits at most a period.
-// (Aligning to the early arrivals instead, as a 10th percentile did, left the median of a stream
-// jittered by more than a period waiting most of one.) Real-time safe.
+// monotone: each quantile of the delay is that quantile of d rounded up. The aligner follows the
+// median and the 99th percentile of d over the samples taken (superseded ones too) with
+// stochastic-approximation estimators (each sample moves an estimate a step towards its
+// quantile: steady under the bursts an order-keeping jitter makes) and every kWindow ticks moves
+// the ticks to `margin` after the median, or after the 99th percentile when that costs the
+// median at most a quarter of a period (the tail then waits the margin too; after the median
+// it waits up to a period). A steady stream waits about the margin. (Aligning to the early
+// arrivals, as a 10th percentile did, left the median of a stream jittered by more than a period
+// waiting most of one.) Real-time safe.
 //
 //   PhaseAligner aligner(1'000'000, 100'000, true);
 //   // per sample taken in a tick:  aligner.taken(tick.deadline_ns, arrival_ns, sensed_ns);
@@ -23,7 +25,7 @@ namespace tele {
 class PhaseAligner {
  public:
   static constexpr int kWindow = 256;                // ticks between corrections
-  static constexpr int64_t kQuantileStepNs = 5'000;  // the estimate's step per sample
+  static constexpr int64_t kQuantileStepNs = 1'000;  // an estimate's step per sample
   static constexpr int64_t kStartStepNs = 20'000;    // the same while the first samples come
   static constexpr int kStartSamples = 2048;
 
@@ -41,6 +43,10 @@ class PhaseAligner {
   [[nodiscard]] uint64_t corrections() const noexcept { return corrections_; }
   // At the last correction: how long the median sample waited from arrival to its tick (ns).
   [[nodiscard]] int64_t lastWaitP50Ns() const noexcept { return last_wait_p50_ns_; }
+  // The estimated spread of the network delay, 99th percentile minus median (ns).
+  [[nodiscard]] int64_t spreadNs() const noexcept {
+    return static_cast<int64_t>(delay_p99_ns_ - delay_p50_ns_);
+  }
 
  private:
   int64_t period_ns_;
@@ -50,6 +56,7 @@ class PhaseAligner {
   // sensing instants (deadline - sensed) summed on the unit circle this window.
   int64_t delays_seen_ = 0;
   double delay_p50_ns_ = 0.0;
+  double delay_p99_ns_ = 0.0;
   int n_ = 0;  // samples this window
   double phase_c_ = 0.0;
   double phase_s_ = 0.0;
@@ -57,6 +64,7 @@ class PhaseAligner {
   int64_t total_shift_ns_ = 0;
   uint64_t corrections_ = 0;
   int64_t last_wait_p50_ns_ = 0;
+  bool serve_p99_ = false;  // the ticks follow the 99th percentile, not the median
 };
 
 }  // namespace tele
