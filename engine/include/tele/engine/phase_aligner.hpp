@@ -52,8 +52,8 @@ class PhaseAligner {
   int64_t period_ns_;
   int64_t margin_ns_;
   bool enabled_;
-  // The network delay's (arrival - sensed) median, estimated; and the ticks' phase against the
-  // sensing instants (deadline - sensed) summed on the unit circle this window.
+  // The network delay's (arrival - sensed) median and 99th percentile, estimated; and the ticks'
+  // phase against the sensing instants (deadline - sensed) summed on the unit circle this window.
   int64_t delays_seen_ = 0;
   double delay_p50_ns_ = 0.0;
   double delay_p99_ns_ = 0.0;
