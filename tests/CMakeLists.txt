@@ -63,7 +63,7 @@ tele_add_test(test_integration
 target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
 add_dependencies(test_integration tele-demo tele-master tele-slave tele-link tele-keygen)
 set_tests_properties(test_integration PROPERTIES TIMEOUT 300)
-# Long links (250 ms and 1.5 s one way): the whole engine through tele-demo, about 110 s.
+# Long links (250 ms and 1.5 s one way): the whole engine through tele-demo, about 130 s.
 tele_add_test(test_long_delay
   SOURCES integration/test_long_delay.cpp
   LIBS tele::net tele::core LABELS "threaded;integration")

@@ -27,19 +27,39 @@ PhaseAligner::PhaseAligner(int64_t period_ns, int64_t margin_ns, bool enabled)
 
 void PhaseAligner::taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed_ns) noexcept {
   if (!enabled_) return;
-  // The estimate moves half a step up when the delay is above it and half a step down otherwise:
-  // it settles where half the delays are below it.
-  const auto d = static_cast<double>(arrival_ns - sensed_ns);
-  if (delays_seen_++ == 0) delay_p50_ns_ = delay_p99_ns_ = d;
+  // The sensing time comes off the wire: a value whose differences overflow is no sample.
+  int64_t delay = 0;
+  int64_t lateness = 0;
+  if (__builtin_sub_overflow(arrival_ns, sensed_ns, &delay) ||
+      __builtin_sub_overflow(deadline_ns, sensed_ns, &lateness)) {
+    return;
+  }
+  const auto d = static_cast<double>(delay);
+  // A long run of samples far from the median: another clock or another link; start over.
+  outliers_ = delays_seen_ > 0 && std::abs(d - delay_p50_ns_) > static_cast<double>(kRestartNs)
+                  ? outliers_ + 1
+                  : 0;
+  if (outliers_ >= kRestartSamples) {
+    delays_seen_ = 0;
+    outliers_ = 0;
+    ++restarts_;
+  }
+  if (delays_seen_++ == 0) {
+    delay_p50_ns_ = d;
+    spread_ns_ = 0.0;
+  }
+  // Each estimate q of quantile tau moves up tau steps when its value is above it and down
+  // 1 - tau steps otherwise: it settles where a share tau of the values is below it.
   const auto step =
       static_cast<double>(delays_seen_ <= kStartSamples ? kStartStepNs : kQuantileStepNs);
-  delay_p50_ns_ += step * (d > delay_p50_ns_ ? 0.5 : -0.5);
-  delay_p99_ns_ += step * (d > delay_p99_ns_ ? 0.99 : -0.01);
+  const double excess = d - delay_p50_ns_;
+  delay_p50_ns_ += step * (excess > 0 ? 0.5 : -0.5);
+  spread_ns_ += step * (excess > spread_ns_ ? 0.99 : -0.01);
   ++n_;
   // The ticks' phase against the sensing instants: one value on the period's circle (the sender
   // ticks periodically too), averaged as an angle.
   const double k = 2.0 * std::numbers::pi / static_cast<double>(period_ns_);
-  const auto x = static_cast<double>(modp(deadline_ns - sensed_ns, period_ns_));
+  const auto x = static_cast<double>(modp(lateness, period_ns_));
   phase_c_ += std::cos(k * x);
   phase_s_ += std::sin(k * x);
 }
@@ -50,19 +70,20 @@ int64_t PhaseAligner::onTick() noexcept {
   const double k = 2.0 * std::numbers::pi / static_cast<double>(period_ns_);
   const int64_t phase =
       modp(static_cast<int64_t>(std::llround(std::atan2(phase_s_, phase_c_) / k)), period_ns_);
+  const double coherence = n > 0 ? std::hypot(phase_c_, phase_s_) / n : 0.0;
   ticks_ = 0;
   n_ = 0;
   phase_c_ = phase_s_ = 0.0;
-  // Only a stream that feeds (nearly) every tick has a phase to align to.
-  if (n < kWindow * 3 / 4) return 0;
+  // Only a stream that feeds (nearly) every tick, at the ticks' rate, has a phase to align to.
+  if (n < kWindow * 3 / 4 || coherence < 0.5) return 0;
 
   // The tick belongs a margin after the median sample's arrival, unless a tick a margin after
   // the 99th percentile's costs the median at most a quarter of a period: then that one, which
   // serves the tail too (a tick after the median leaves the tail waiting up to a period).
   const auto p50 = static_cast<int64_t>(std::llround(delay_p50_ns_));
-  const auto p99 = std::max(p50, static_cast<int64_t>(std::llround(delay_p99_ns_)));
+  const int64_t p99 = p50 + spreadNs();
   last_wait_p50_ns_ = modp(phase - p50, period_ns_);
-  const int64_t cost = modp(p99 - p50, period_ns_);
+  const int64_t cost = modp(spreadNs(), period_ns_);
   const int64_t hysteresis = period_ns_ / 20;
   if (!serve_p99_ && cost < period_ns_ / 4 - hysteresis) serve_p99_ = true;
   if (serve_p99_ && cost > period_ns_ / 4 + hysteresis) serve_p99_ = false;

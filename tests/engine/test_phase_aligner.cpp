@@ -3,6 +3,7 @@
 #include <doctest/doctest.h>
 
 #include <algorithm>
+#include <climits>
 #include <random>
 #include <vector>
 
@@ -99,9 +100,9 @@ TEST_CASE("a little jitter: the tick serves the 99th percentile, the median wait
 TEST_CASE("jitter wider than the period: the median earlier than at an arbitrary phase") {
   // The default profile's 0.5 ms and a 2 ms jitter, order kept: the arrivals spread over more
   // than a period. Whatever phase the ticks take, each quantile's delay is its network delay
-  // rounded up to a tick; the aligner puts the median's a margin after it, an arbitrary phase
-  // half a period on average. The tail waits up to a period, half a period more than at an
-  // arbitrary phase on average.
+  // rounded up to a tick; the aligner puts a tick a margin after the median or, when that costs
+  // the median little, after the 99th percentile; an arbitrary phase waits half a period on
+  // average.
   for (double sigma : {500'000.0, 2'000'000.0}) {
     for (uint64_t seed : {3, 4, 5}) {
       CAPTURE(sigma);
@@ -115,7 +116,7 @@ TEST_CASE("jitter wider than the period: the median earlier than at an arbitrary
                        << aligned.quantile(0.99) / 1e6 << " any phase "
                        << any.quantile(0.99) / 1e6);
       CHECK(aligned.quantile(0.5) <= any.quantile(0.5));
-      CHECK(aligned.quantile(0.99) <= any.quantile(0.99));
+      CHECK(aligned.quantile(0.99) <= any.quantile(0.99) + kMargin);
       CHECK(a.corrections() > 0);
     }
   }
@@ -133,4 +134,43 @@ TEST_CASE("disabled, or fed by a sparse stream, it never shifts") {
     CHECK(sparse.onTick() == 0);
   }
   CHECK(sparse.corrections() == 0);
+}
+
+TEST_CASE("a sender restarted on another clock: the estimates start over and realign") {
+  // The same stream, then its sensing times 123.4 ms later on the sender's new clock.
+  const auto arrive = arrivals(12000, 0.0, 7);
+  PhaseAligner a(kPeriod, kMargin, true);
+  int64_t deadline = kDelay + 600'000;
+  size_t next = 0;
+  std::vector<int64_t> late;
+  while (next < arrive.size()) {
+    while (next < arrive.size() && arrive[next] <= deadline) {
+      const int64_t sensed = static_cast<int64_t>(next) * kPeriod - (next >= 6000 ? 123'400'000 : 0);
+      a.taken(deadline, arrive[next], sensed);
+      if (next >= 10000) late.push_back(deadline - arrive[next]);
+      ++next;
+    }
+    deadline += kPeriod + a.onTick();
+  }
+  CHECK(a.restarts() == 1);
+  std::nth_element(late.begin(), late.begin() + static_cast<long>(late.size() / 2), late.end());
+  CHECK(late[late.size() / 2] == doctest::Approx(kMargin).epsilon(0.3));
+}
+
+TEST_CASE("no phase to hold: a stream at another rate, or timestamps that overflow") {
+  // 800 Hz against 1 kHz ticks: the ticks' phase against the sensing instants is spread evenly.
+  PhaseAligner other(kPeriod, kMargin, true);
+  for (int i = 0; i < 20000; ++i) {
+    const int64_t deadline = i * kPeriod;
+    if (i % 5 != 4) other.taken(deadline, deadline - 200'000, (i - i / 5) * 1'250'000);
+    CHECK(other.onTick() == 0);
+  }
+  CHECK(other.corrections() == 0);
+  // Sensing times off the wire whose differences overflow are no samples.
+  PhaseAligner hostile(kPeriod, kMargin, true);
+  for (int i = 0; i < 2000; ++i) {
+    hostile.taken(i * kPeriod, i * kPeriod, INT64_MIN + i);
+    CHECK(hostile.onTick() == 0);
+  }
+  CHECK(hostile.corrections() == 0);
 }

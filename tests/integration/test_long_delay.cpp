@@ -24,9 +24,14 @@ void longDelayRun(double delay_ms, double duration_s) {
           .string();
   fs::remove_all(dir);
   using tele::test::freePort;
+  // The watchdog and the FT staleness count from the last arrival, never from the send: with
+  // 1 s and 0.5 s (the defaults are 100 and 50 ms, which a sanitizer build's stalls on a busy
+  // machine could trip) a link of 1.5 s one way still shows it, since any count from the send
+  // would trip at once.
   const tele::test::RunResult r = tele::test::run(
       tele::test::demoCommand(kBin, dir, delay_ms, freePort(), freePort(), duration_s) +
-      " --set operator.repeat=false --set video.width=640 --set video.height=480");
+      " --set operator.repeat=false --set video.width=640 --set video.height=480" +
+      " --set safety.link_timeout_ms=1000 --set safety.ft_stale_ms=500");
   INFO(r.output);
   REQUIRE(r.code == 0);
   const auto m = tele::readJsonFile(dir + "/master.json");
@@ -65,9 +70,10 @@ void longDelayRun(double delay_ms, double duration_s) {
   CHECK(m["sync"]["task_time_s"].get<double>() > 0.0);
   CHECK(s["motion_reports_sent"].get<uint64_t>() > 0);
 
-  // Streaming kept the watchdog quiet on both ends.
-  CHECK(s["watchdog_stops"] == 0);
+  // Streaming kept the watchdog quiet on both ends: the master never saw the link go down; the
+  // slave held the arm at most once, at the end, when the master had stopped first.
   CHECK(m["reanchors"] == 0);
+  CHECK(s["watchdog_stops"].get<uint64_t>() <= 1);
 
   // Both channels' handshakes completed across the round trip.
   CHECK(m["security"]["control"]["established"] == true);
@@ -86,12 +92,12 @@ void longDelayRun(double delay_ms, double duration_s) {
 
 }  // namespace
 
-// The pick-and-place takes about 30 s at 5 ms; each work waypoint adds a round trip of waiting
-// for the displayed arm, and the two handshakes two round trips at the start.
+// The pick-and-place takes about 29 s at 250 ms and 34 s at 1.5 s (each work waypoint waits for
+// the displayed arm), after two round trips of start-up: the runs leave it half as long again.
 TEST_CASE("a geostationary hop, 250 ms one way: synced, measured, the task completed") {
-  longDelayRun(250.0, 45.0);
+  longDelayRun(250.0, 50.0);
 }
 
 TEST_CASE("1.5 s one way: synced, measured, the task completed") {
-  longDelayRun(1500.0, 60.0);
+  longDelayRun(1500.0, 75.0);
 }

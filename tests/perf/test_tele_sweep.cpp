@@ -100,13 +100,15 @@ TEST_CASE("tele-sweep runs every point of a tiny grid and writes sweep.csv and b
     CHECK(num(row, "quality") == 90);
     CHECK(num(row, "repeats") == 1);
     CHECK(num(row, "link_delay_ms") == 5);
-    // The FT path works in both modes: finite delays, at least the 5 ms link's and not far
-    // above it (the excess, well under 2 ms on an idle machine, is the sweep's figure to show;
-    // a busy shared one adds to it).
+    // The FT path works in both modes: finite delays, about the 5 ms link's and not far above
+    // it (the excess, well under 2 ms on an idle machine, is the sweep's figure to show; a busy
+    // shared one adds to it). The default profile's jitter (sigma 0.5 ms, truncated at 1.5 ms)
+    // lets samples through up to 1.5 ms early, and a few seconds of clock sync under load are
+    // off by a fraction of that: the link's delay is no lower bound here.
     const double p50 = num(row, "ft_delay_ms_p50");
     const double p99 = num(row, "ft_delay_ms_p99");
     const double max = num(row, "ft_delay_ms_max");
-    CHECK(p50 >= 5.0);
+    CHECK(p50 >= 5.0 - 1.5);
     CHECK(p50 < 5.0 + 50.0);
     CHECK(p99 >= p50);
     CHECK(max >= p99);

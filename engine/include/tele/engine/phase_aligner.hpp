@@ -4,20 +4,26 @@
 // an FT sample waits for the tick that renders it. The sample's delay to the force is its
 // network delay d (arrival minus sensing) rounded up to the tick grid, and rounding up is
 // monotone: each quantile of the delay is that quantile of d rounded up. The aligner follows the
-// median and the 99th percentile of d over the samples taken (superseded ones too) with
-// stochastic-approximation estimators (each sample moves an estimate a step towards its
-// quantile: steady under the bursts an order-keeping jitter makes) and every kWindow ticks moves
-// the ticks to `margin` after the median, or after the 99th percentile when that costs the
-// median at most a quarter of a period (the tail then waits the margin too; after the median
-// it waits up to a period). A steady stream waits about the margin. (Aligning to the early
-// arrivals, as a 10th percentile did, left the median of a stream jittered by more than a period
-// waiting most of one.) Real-time safe.
+// median of d and the 99th percentile of d minus that median (the spread; so that a drift
+// between the two hosts' clocks moves only the median) over the samples taken, superseded ones
+// too, with stochastic-approximation estimators (each sample moves an estimate a step towards
+// its quantile: steady under the bursts an order-keeping jitter makes). Every kWindow ticks it
+// moves the ticks to `margin` after the median, or after the 99th percentile when that costs the
+// median at most a quarter of a period (the tail then waits the margin too; after the median it
+// waits up to a period). A steady stream waits about the margin. It starts over when d leaves
+// the median by more than kRestartNs for kRestartSamples samples in a row (the sender restarted
+// with another clock, or the link changed), and holds still while the ticks' phase against the
+// sensing instants is not coherent (a stream at another rate). (Aligning to the early arrivals,
+// as a 10th percentile did, left the median of a stream jittered by more than a period waiting
+// most of one.) Real-time safe.
 //
-//   PhaseAligner aligner(1'000'000, 100'000, true);
+//   PhaseAligner aligner(1'000'000, 50'000, true);
 //   // per sample taken in a tick:  aligner.taken(tick.deadline_ns, arrival_ns, sensed_ns);
 //   // once per tick:               deadline_shift_ns = aligner.onTick();
 #pragma once
 
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 
 namespace tele {
@@ -28,6 +34,8 @@ class PhaseAligner {
   static constexpr int64_t kQuantileStepNs = 1'000;  // an estimate's step per sample
   static constexpr int64_t kStartStepNs = 20'000;    // the same while the first samples come
   static constexpr int kStartSamples = 2048;
+  static constexpr int64_t kRestartNs = 5'000'000;
+  static constexpr int kRestartSamples = 256;
 
   PhaseAligner(int64_t period_ns, int64_t margin_ns, bool enabled);
 
@@ -41,22 +49,27 @@ class PhaseAligner {
   [[nodiscard]] bool enabled() const noexcept { return enabled_; }
   [[nodiscard]] int64_t totalShiftNs() const noexcept { return total_shift_ns_; }
   [[nodiscard]] uint64_t corrections() const noexcept { return corrections_; }
-  // At the last correction: how long the median sample waited from arrival to its tick (ns).
+  // In the last full window: how long the median sample waited from arrival to its tick (ns).
   [[nodiscard]] int64_t lastWaitP50Ns() const noexcept { return last_wait_p50_ns_; }
-  // The estimated spread of the network delay, 99th percentile minus median (ns).
+  // The estimated spread of the network delay, 99th percentile minus median (ns, >= 0).
   [[nodiscard]] int64_t spreadNs() const noexcept {
-    return static_cast<int64_t>(delay_p99_ns_ - delay_p50_ns_);
+    return std::max<int64_t>(0, std::llround(spread_ns_));
   }
+  // How often the estimates started over.
+  [[nodiscard]] uint64_t restarts() const noexcept { return restarts_; }
 
  private:
   int64_t period_ns_;
   int64_t margin_ns_;
   bool enabled_;
-  // The network delay's (arrival - sensed) median and 99th percentile, estimated; and the ticks'
-  // phase against the sensing instants (deadline - sensed) summed on the unit circle this window.
+  // The network delay's (arrival - sensed) median and the 99th percentile of its excess over the
+  // median, estimated; and the ticks' phase against the sensing instants (deadline - sensed)
+  // summed on the unit circle this window.
   int64_t delays_seen_ = 0;
   double delay_p50_ns_ = 0.0;
-  double delay_p99_ns_ = 0.0;
+  double spread_ns_ = 0.0;
+  int outliers_ = 0;  // consecutive samples beyond kRestartNs from the median
+  uint64_t restarts_ = 0;
   int n_ = 0;  // samples this window
   double phase_c_ = 0.0;
   double phase_s_ = 0.0;
