@@ -145,7 +145,8 @@ TEST_CASE("a sender restarted on another clock: the estimates start over and rea
   std::vector<int64_t> late;
   while (next < arrive.size()) {
     while (next < arrive.size() && arrive[next] <= deadline) {
-      const int64_t sensed = static_cast<int64_t>(next) * kPeriod - (next >= 6000 ? 123'400'000 : 0);
+      const int64_t sensed =
+          static_cast<int64_t>(next) * kPeriod - (next >= 6000 ? 123'400'000 : 0);
       a.taken(deadline, arrive[next], sensed);
       if (next >= 10000) late.push_back(deadline - arrive[next]);
       ++next;
@@ -162,7 +163,7 @@ TEST_CASE("no phase to hold: a stream at another rate, or timestamps that overfl
   PhaseAligner other(kPeriod, kMargin, true);
   for (int i = 0; i < 20000; ++i) {
     const int64_t deadline = i * kPeriod;
-    if (i % 5 != 4) other.taken(deadline, deadline - 200'000, (i - i / 5) * 1'250'000);
+    if (i % 5 != 4) other.taken(deadline, deadline - 200'000, int64_t{i - i / 5} * 1'250'000);
     CHECK(other.onTick() == 0);
   }
   CHECK(other.corrections() == 0);
