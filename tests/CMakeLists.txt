@@ -47,7 +47,7 @@ tele_add_test(test_video
   LIBS tele::video tele::drivers tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
-          net/test_video_fragments.cpp net/test_secure_session.cpp
+          net/test_video_fragments.cpp net/test_secure_session.cpp net/test_udp_channel.cpp
   LIBS tele::net tele_rt_guard LABELS threaded)
 tele_add_test(test_config
   SOURCES config/test_profile.cpp config/test_motion_model_file.cpp

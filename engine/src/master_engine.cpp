@@ -31,7 +31,11 @@ using detail::bump;
 
 struct FtArrival {
   net::FtSampleMsg sample;
-  int64_t arrival_ns = 0;  // master clock, when the receive thread took it off the socket
+  int64_t arrival_ns = 0;  // master clock, when the kernel received the datagram
+  // When the haptic loop could first take it: in multi mode when the receive thread handed it
+  // over (its wake-up and decryption after the arrival), in single mode the arrival (the loop
+  // reads the socket itself). The tick's phase is aligned to this.
+  int64_t ready_ns = 0;
 };
 
 TeleopParams teleopParams(const Profile& p) {
@@ -76,6 +80,10 @@ struct MasterEngine::Impl {
     setRealtimeSection(true);
     const int64_t shift = hapticTick(t);
     setRealtimeSection(false);
+    if (ping_after_command) {
+      ping_after_command = false;
+      sendPingNow();
+    }
     if (video) {
       const int slice_us = p.threading.time_slice_us;
       (void)video->decodeStep(slice_us > 0 ? nowNs() + int64_t{slice_us} * 1000 : INT64_MAX);
@@ -154,7 +162,7 @@ struct MasterEngine::Impl {
     size_t taken = 0;
     while (ft_ring.tryPop(a)) {
       if (fresh) bump(ft_superseded);
-      aligner.taken(t.deadline_ns, a.arrival_ns, a.sample.sensed_ns);
+      aligner.taken(t.deadline_ns, a.ready_ns, a.sample.sensed_ns);
       newest = a;
       fresh = true;
       if (taken < sensed_ns.size()) {
@@ -361,7 +369,7 @@ struct MasterEngine::Impl {
     bump(ft_accepted);
     ft_lost.store(ft_lost_before + (ft_highest - ft_first + 1 - ft_accepted_stream),
                   std::memory_order_relaxed);
-    if (!ft_ring.tryPush(FtArrival{s, t_ns})) bump(ft_ring_overflow);
+    if (!ft_ring.tryPush(FtArrival{s, t_ns, single ? t_ns : nowNs()})) bump(ft_ring_overflow);
   }
 
   void sendHeartbeat() {
@@ -381,14 +389,28 @@ struct MasterEngine::Impl {
     arm(heartbeat_timer, p.net.heartbeat_ms, [this] { sendHeartbeat(); });
   }
 
+  // In single mode every other ping leaves after the tick's command rather than before it.
+  // Under an order-keeping jitter a datagram is held behind the one sent just before it: a ping
+  // always sent a whole period after the last command would be held less than the slave's pongs
+  // are behind its FT samples (sent at any moment, half a period after one on average), and clock
+  // sync would read the difference as an offset (about -0.2 ms at 2 ms jitter). Alternating gives
+  // the pings that half period on average too, as the network thread's pings in multi mode have.
   void sendPing() {
-    const int64_t t1 = nowNs();
-    sendFromNet(net::ClockPingMsg{pings.sent(t1), t1}, t1);
+    if (single && (ping_count++ % 2) == 1) {
+      ping_after_command = true;
+    } else {
+      sendPingNow();
+    }
     // Ping fast until the filter window is full, then at the configured period.
     const double next_ms = sync.estimate().samples < net::ClockSync::kWindow
                                ? std::min(20.0, p.net.clock_sync_ms)
                                : p.net.clock_sync_ms;
     arm(ping_timer, next_ms, [this] { sendPing(); });
+  }
+
+  void sendPingNow() {
+    const int64_t t1 = nowNs();
+    sendFromNet(net::ClockPingMsg{pings.sent(t1), t1}, t1);
   }
 
   void sendFromNet(const net::Payload& payload, int64_t t_ns = 0) {
@@ -423,6 +445,8 @@ struct MasterEngine::Impl {
   net::PeerAddress peer;
   asio::steady_timer heartbeat_timer{io};
   asio::steady_timer ping_timer{io};
+  uint64_t ping_count = 0;          // net thread
+  bool ping_after_command = false;  // single mode: the next ping leaves after the command
   std::thread net_thread;
   std::unique_ptr<PeriodicThread> haptic;
   bool single;

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstddef>
 #include <numbers>
 
 namespace tele {
@@ -41,20 +42,22 @@ void PhaseAligner::taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed
                   : 0;
   if (outliers_ >= kRestartSamples) {
     delays_seen_ = 0;
+    excess_count_ = 0;
     outliers_ = 0;
     ++restarts_;
   }
-  if (delays_seen_++ == 0) {
-    delay_p50_ns_ = d;
-    spread_ns_ = 0.0;
-  }
-  // Each estimate q of quantile tau moves up tau steps when its value is above it and down
-  // 1 - tau steps otherwise: it settles where a share tau of the values is below it.
+  if (delays_seen_++ == 0) delay_p50_ns_ = d;
+  // The median's estimate moves half a step up when a value is above it and half a step down
+  // otherwise: it settles where half the values are below it.
   const auto step =
       static_cast<double>(delays_seen_ <= kStartSamples ? kStartStepNs : kQuantileStepNs);
   const double excess = d - delay_p50_ns_;
   delay_p50_ns_ += step * (excess > 0 ? 0.5 : -0.5);
-  spread_ns_ += step * (excess > spread_ns_ ? 0.99 : -0.01);
+  constexpr double kLimit = 2e9;  // an excess beyond 2 s is clamped (it counts as a large one)
+  excess_[static_cast<size_t>(excess_next_)] =
+      static_cast<int32_t>(std::clamp(excess, -kLimit, kLimit));
+  excess_next_ = (excess_next_ + 1) % kSpreadWindow;
+  excess_count_ = std::min(excess_count_ + 1, kSpreadWindow);
   ++n_;
   // The ticks' phase against the sensing instants: one value on the period's circle (the sender
   // ticks periodically too), averaged as an angle.
@@ -77,16 +80,25 @@ int64_t PhaseAligner::onTick() noexcept {
   // Only a stream that feeds (nearly) every tick, at the ticks' rate, has a phase to align to.
   if (n < kWindow * 3 / 4 || coherence < 0.5) return 0;
 
-  // The tick belongs a margin after the median sample's arrival, unless a tick a margin after
-  // the 99th percentile's costs the median at most a quarter of a period: then that one, which
-  // serves the tail too (a tick after the median leaves the tail waiting up to a period).
+  // The spread, exactly over the window (a copy, partially sorted: some 20 us every kWindow
+  // ticks).
+  const auto count = static_cast<size_t>(excess_count_);
+  std::copy_n(excess_.begin(), count, scratch_.begin());
+  const auto at = static_cast<std::ptrdiff_t>(count * 99 / 100);
+  std::nth_element(scratch_.begin(), scratch_.begin() + at,
+                   scratch_.begin() + static_cast<std::ptrdiff_t>(count));
+  spread_ns_ = std::max<int64_t>(0, scratch_[static_cast<size_t>(at)]);
+
+  // A tick a margin after the 99th percentile's arrival makes the median wait the spread's
+  // remainder modulo the period; one a margin after the median's makes the tail wait the rest of
+  // that period. The smaller of the two wins (hysteresis against flapping at half a period).
   const auto p50 = static_cast<int64_t>(std::llround(delay_p50_ns_));
-  const int64_t p99 = p50 + spreadNs();
+  const int64_t p99 = p50 + spread_ns_;
   last_wait_p50_ns_ = modp(phase - p50, period_ns_);
-  const int64_t cost = modp(spreadNs(), period_ns_);
+  const int64_t remainder = modp(spread_ns_, period_ns_);
   const int64_t hysteresis = period_ns_ / 20;
-  if (!serve_p99_ && cost < period_ns_ / 4 - hysteresis) serve_p99_ = true;
-  if (serve_p99_ && cost > period_ns_ / 4 + hysteresis) serve_p99_ = false;
+  if (!serve_p99_ && remainder < period_ns_ / 2 - hysteresis) serve_p99_ = true;
+  if (serve_p99_ && remainder > period_ns_ / 2 + hysteresis) serve_p99_ = false;
   const int64_t target = (serve_p99_ ? p99 : p50) + margin_ns_;
 
   // A positive error means the ticks come too late after the target.

@@ -1,7 +1,11 @@
 #include "tele/net/udp_channel.hpp"
 
+#include <sys/uio.h>
+
 #include <asio/ip/address.hpp>
+#include <cerrno>
 #include <cstring>
+#include <ctime>
 
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
@@ -82,6 +86,9 @@ UdpChannel::UdpChannel(asio::io_context& io, const std::string& host, uint16_t p
   if (::setsockopt(fd_, SOL_SOCKET, SO_SNDBUFFORCE, &kBufferBytes, sizeof(kBufferBytes)) != 0) {
     socket_.set_option(asio::socket_base::send_buffer_size(kBufferBytes), ec);
   }
+  // The kernel's receive time on every datagram; without it, the time it is read.
+  constexpr int kOn = 1;
+  (void)::setsockopt(fd_, SOL_SOCKET, SO_TIMESTAMPNS, &kOn, sizeof(kOn));
 }
 
 void UdpChannel::secure(SecureSession& session, const PeerAddress& initiate_to) {
@@ -106,22 +113,62 @@ void UdpChannel::startReceiving(Handler handler) {
 }
 
 void UdpChannel::receiveNext() {
-  socket_.async_receive_from(asio::buffer(buf_), from_, [this](asio::error_code ec, size_t n) {
+  socket_.async_wait(asio::socket_base::wait_read, [this](asio::error_code ec) {
     if (ec == asio::error::operation_aborted || !socket_.is_open()) return;
-    const int64_t t = nowNs();
-    if (!ec && handler_) {
-      const std::span<const uint8_t> d(buf_.data(), n);
-      const PeerAddress from = PeerAddress::fromEndpoint(from_);
-      if (!session_) {
-        handler_(d, from, t);
-      } else {
-        const SecureSession::Opened o = session_->open(d, t, opened_);
-        if (o.kind == SecureSession::Opened::Kind::kData) handler_(o.bytes, from, t);
-        if (o.kind == SecureSession::Opened::Kind::kReply) sendRaw(o.bytes, from);
-      }
-    }
+    if (!ec) drain();
     receiveNext();
   });
+}
+
+namespace {
+// When the kernel received the datagram, on the monotonic clock: its receive timestamp
+// (SO_TIMESTAMPNS, on the real-time clock) taken back from now by its age. Now when there is none
+// or the real-time clock stepped in between.
+int64_t arrivalNs(msghdr& msg, int64_t now_ns) noexcept {
+  for (cmsghdr* c = CMSG_FIRSTHDR(&msg); c != nullptr; c = CMSG_NXTHDR(&msg, c)) {
+    if (c->cmsg_level != SOL_SOCKET || c->cmsg_type != SCM_TIMESTAMPNS) continue;
+    timespec stamp{};
+    std::memcpy(&stamp, CMSG_DATA(c), sizeof(stamp));
+    timespec real{};
+    clock_gettime(CLOCK_REALTIME, &real);
+    const int64_t age = (static_cast<int64_t>(real.tv_sec) - stamp.tv_sec) * kNsPerS +
+                        (real.tv_nsec - stamp.tv_nsec);
+    if (age >= 0 && age < kNsPerS) return now_ns - age;
+  }
+  return now_ns;
+}
+}  // namespace
+
+void UdpChannel::drain() {
+  // A bounded burst per wake, so that the io_context's timers are not starved by a flood.
+  constexpr int kMaxBurst = 64;
+  for (int i = 0; i < kMaxBurst && handler_; ++i) {
+    PeerAddress from;
+    iovec iov{buf_.data(), buf_.size()};
+    alignas(cmsghdr) std::array<uint8_t, CMSG_SPACE(sizeof(timespec))> control{};
+    msghdr msg{};
+    msg.msg_name = &from.addr;
+    msg.msg_namelen = sizeof(from.addr);
+    msg.msg_iov = &iov;
+    msg.msg_iovlen = 1;
+    msg.msg_control = control.data();
+    msg.msg_controllen = control.size();
+    const ssize_t n = ::recvmsg(fd_, &msg, MSG_DONTWAIT);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      return;  // drained (EAGAIN), or an error the socket reported (an ICMP one): next wake
+    }
+    from.len = msg.msg_namelen;
+    const int64_t t = arrivalNs(msg, nowNs());
+    const std::span<const uint8_t> d(buf_.data(), static_cast<size_t>(n));
+    if (!session_) {
+      handler_(d, from, t);
+    } else {
+      const SecureSession::Opened o = session_->open(d, t, opened_);
+      if (o.kind == SecureSession::Opened::Kind::kData) handler_(o.bytes, from, t);
+      if (o.kind == SecureSession::Opened::Kind::kReply) sendRaw(o.bytes, from);
+    }
+  }
 }
 
 void UdpChannel::close() {

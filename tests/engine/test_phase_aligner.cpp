@@ -31,6 +31,19 @@ std::vector<int64_t> arrivals(int count, double sigma_ns, uint64_t seed) {
   return a;
 }
 
+// Arrivals kDelay after sensing, and a share `late` of them `extra` later, order kept.
+std::vector<int64_t> twoLevel(int count, double late, int64_t extra, uint64_t seed) {
+  std::mt19937_64 rng(seed);
+  std::bernoulli_distribution is_late(late);
+  std::vector<int64_t> a(static_cast<size_t>(count));
+  int64_t last = 0;
+  for (int i = 0; i < count; ++i) {
+    last = std::max(last, i * kPeriod + kDelay + (is_late(rng) ? extra : 0));
+    a[static_cast<size_t>(i)] = last;
+  }
+  return a;
+}
+
 struct Run {
   std::vector<int64_t> delay;  // sensing to the tick that took the sample, after warm-up
   double quantile(double q) const {
@@ -87,7 +100,7 @@ TEST_CASE("a steady stream: the tick moves to a margin after the samples, from a
 }
 
 TEST_CASE("a little jitter: the tick serves the 99th percentile, the median waits a little more") {
-  // A 30 us jitter: serving the tail costs the median 2.3 sigma, well under a quarter period.
+  // A 30 us jitter: serving the tail costs the median 2.3 sigma, well under half a period.
   const auto arrive = arrivals(8000, 30'000.0, 2);
   PhaseAligner a(kPeriod, kMargin, true);
   const Run r = simulate(a, arrive, 400'000, 4000);
@@ -97,11 +110,33 @@ TEST_CASE("a little jitter: the tick serves the 99th percentile, the median wait
   CHECK(a.spreadNs() == doctest::Approx(2.33 * 30'000).epsilon(0.3));
 }
 
+TEST_CASE("the tail is served while the spread's remainder is under half a period") {
+  // 3 % of the samples 1.35 ms late: a tick a margin after them makes the median wait 0.35 ms,
+  // one after the median would make the tail wait 0.65 ms; at 1.65 ms late it is the other way.
+  constexpr int64_t kTolerance = kPeriod / 50 + 10'000;
+  SUBCASE("remainder 0.35 of a period: after the tail") {
+    const auto arrive = twoLevel(8000, 0.03, 1'350'000, 8);
+    PhaseAligner a(kPeriod, kMargin, true);
+    const Run r = simulate(a, arrive, 700'000, 4000);
+    CHECK(std::abs(a.spreadNs() - 1'350'000) <= 2'000);  // over a median within a step
+    CHECK(std::abs(r.quantile(0.99) - (kDelay + 1'350'000 + kMargin)) < kTolerance);
+    CHECK(std::abs(r.quantile(0.5) - (kDelay + 350'000 + kMargin)) < kTolerance);
+  }
+  SUBCASE("remainder 0.65 of a period: after the median") {
+    const auto arrive = twoLevel(8000, 0.03, 1'650'000, 9);
+    PhaseAligner a(kPeriod, kMargin, true);
+    const Run r = simulate(a, arrive, 700'000, 4000);
+    CHECK(std::abs(a.spreadNs() - 1'650'000) <= 2'000);
+    CHECK(std::abs(r.quantile(0.5) - (kDelay + kMargin)) < kTolerance);
+    CHECK(std::abs(r.quantile(0.99) - (kDelay + 2 * kPeriod + kMargin)) < kTolerance);
+  }
+}
+
 TEST_CASE("jitter wider than the period: the median earlier than at an arbitrary phase") {
   // The default profile's 0.5 ms and a 2 ms jitter, order kept: the arrivals spread over more
   // than a period. Whatever phase the ticks take, each quantile's delay is its network delay
-  // rounded up to a tick; the aligner puts a tick a margin after the median or, when that costs
-  // the median little, after the 99th percentile; an arbitrary phase waits half a period on
+  // rounded up to a tick; the aligner puts a tick a margin after the median or after the 99th
+  // percentile, whichever makes the other wait less; an arbitrary phase waits half a period on
   // average.
   for (double sigma : {500'000.0, 2'000'000.0}) {
     for (uint64_t seed : {3, 4, 5}) {

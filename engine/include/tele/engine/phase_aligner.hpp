@@ -3,14 +3,18 @@
 // The master's haptic tick and the slave's FT samples both run at 1 kHz on unrelated phases, so
 // an FT sample waits for the tick that renders it. The sample's delay to the force is its
 // network delay d (arrival minus sensing) rounded up to the tick grid, and rounding up is
-// monotone: each quantile of the delay is that quantile of d rounded up. The aligner follows the
-// median of d and the 99th percentile of d minus that median (the spread; so that a drift
-// between the two hosts' clocks moves only the median) over the samples taken, superseded ones
-// too, with stochastic-approximation estimators (each sample moves an estimate a step towards
-// its quantile: steady under the bursts an order-keeping jitter makes). Every kWindow ticks it
-// moves the ticks to `margin` after the median, or after the 99th percentile when that costs the
-// median at most a quarter of a period (the tail then waits the margin too; after the median it
-// waits up to a period). A steady stream waits about the margin. It starts over when d leaves
+// monotone: each quantile of the delay is that quantile of d rounded up. So only two phases are
+// worth having: a margin after the median of d (the median waits the margin, the 99th percentile
+// a period minus the spread's remainder modulo the period) or a margin after its 99th percentile
+// (the tail waits the margin, the median the remainder). Every phase in between is later for
+// both. The aligner follows the median of d with a stochastic-approximation estimator (each
+// sample moves it a step towards its quantile: steady under the bursts an order-keeping jitter
+// makes, and it tracks a drift between the two hosts' clocks) and the spread, the 99th
+// percentile of d minus the median at the sample's arrival, exactly over the last kSpreadWindow
+// samples taken (superseded ones too). Every kWindow ticks it moves the ticks to `margin` after
+// whichever of the two the sum of both quantiles' waits favours: the tail while the remainder is
+// under half a period. Neither quantile then waits longer than at an arbitrary phase, which adds
+// about half a period to each. A steady stream waits about the margin. It starts over when d leaves
 // the median by more than kRestartNs for kRestartSamples samples in a row (the sender restarted
 // with another clock, or the link changed), and holds still while the ticks' phase against the
 // sensing instants is not coherent (a stream at another rate). (Aligning to the early arrivals,
@@ -23,7 +27,7 @@
 #pragma once
 
 #include <algorithm>
-#include <cmath>
+#include <array>
 #include <cstdint>
 
 namespace tele {
@@ -36,11 +40,13 @@ class PhaseAligner {
   static constexpr int kStartSamples = 2048;
   static constexpr int64_t kRestartNs = 5'000'000;
   static constexpr int kRestartSamples = 256;
+  static constexpr int kSpreadWindow = 2048;  // samples the spread is taken over
 
   PhaseAligner(int64_t period_ns, int64_t margin_ns, bool enabled);
 
-  // One sample taken in the tick due at `deadline_ns`: when it arrived (this loop's clock) and
-  // when it was sensed (the sender's clock; a constant offset does not matter). Real-time safe.
+  // One sample taken in the tick due at `deadline_ns`: when it became available to this loop
+  // (this loop's clock) and when it was sensed (the sender's clock; a constant offset does not
+  // matter). Real-time safe.
   void taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed_ns) noexcept;
   // Once per tick, after its samples: the phase shift (ns) to add to later deadlines.
   // Real-time safe.
@@ -51,10 +57,9 @@ class PhaseAligner {
   [[nodiscard]] uint64_t corrections() const noexcept { return corrections_; }
   // In the last full window: how long the median sample waited from arrival to its tick (ns).
   [[nodiscard]] int64_t lastWaitP50Ns() const noexcept { return last_wait_p50_ns_; }
-  // The estimated spread of the network delay, 99th percentile minus median (ns, >= 0).
-  [[nodiscard]] int64_t spreadNs() const noexcept {
-    return std::max<int64_t>(0, std::llround(spread_ns_));
-  }
+  // The spread of the network delay, 99th percentile minus median (ns, >= 0), at the last
+  // correction.
+  [[nodiscard]] int64_t spreadNs() const noexcept { return spread_ns_; }
   // How often the estimates started over.
   [[nodiscard]] uint64_t restarts() const noexcept { return restarts_; }
 
@@ -62,12 +67,16 @@ class PhaseAligner {
   int64_t period_ns_;
   int64_t margin_ns_;
   bool enabled_;
-  // The network delay's (arrival - sensed) median and the 99th percentile of its excess over the
-  // median, estimated; and the ticks' phase against the sensing instants (deadline - sensed)
-  // summed on the unit circle this window.
+  // The network delay's (arrival - sensed) median, estimated; the excesses over it of the last
+  // kSpreadWindow samples (a ring, ns, clamped) and their 99th percentile; and the ticks' phase
+  // against the sensing instants (deadline - sensed) summed on the unit circle this window.
   int64_t delays_seen_ = 0;
   double delay_p50_ns_ = 0.0;
-  double spread_ns_ = 0.0;
+  std::array<int32_t, kSpreadWindow> excess_{};
+  std::array<int32_t, kSpreadWindow> scratch_{};
+  int excess_count_ = 0;
+  int excess_next_ = 0;
+  int64_t spread_ns_ = 0;
   int outliers_ = 0;  // consecutive samples beyond kRestartNs from the median
   uint64_t restarts_ = 0;
   int n_ = 0;  // samples this window

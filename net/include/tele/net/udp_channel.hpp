@@ -1,9 +1,11 @@
 // A UDP socket on standalone Asio for one channel (FT/command, or bulk video later).
 //
-// Receiving is asynchronous on the owner's io_context (the side's network-receive thread); each
-// datagram is handed over with the time it was taken off the socket. Sending never blocks and
-// may happen from any thread, the haptic and control loops included: it is one non-blocking
-// sendto(2) on the socket's descriptor, which the kernel makes atomic per datagram.
+// Receiving is asynchronous on the owner's io_context (the side's network-receive thread), every
+// datagram queued taken at each wake; each is handed over with the time the kernel received it
+// (SO_TIMESTAMPNS, on the monotonic clock), so that a thread busy elsewhere or a single-thread
+// loop that reads at its ticks still stamps the true arrival for clock sync and FT delays. Sending
+// never blocks and may happen from any thread, the haptic and control loops included: it is one
+// non-blocking sendto(2) on the socket's descriptor, which the kernel makes atomic per datagram.
 //
 //   asio::io_context io;
 //   tele::net::UdpChannel ch(io, "127.0.0.1", 47010, "slave control");
@@ -78,13 +80,13 @@ class UdpChannel {
 
  private:
   void receiveNext();
+  void drain();
   void helloTick();
   bool sendRaw(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept;
 
   std::string what_;
   asio::ip::udp::socket socket_;
   int fd_ = -1;
-  asio::ip::udp::endpoint from_;
   std::array<uint8_t, 65536> buf_{};
   Handler handler_;
   SecureSession* session_ = nullptr;
