@@ -48,7 +48,10 @@ tele_add_test(test_video
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
           net/test_video_fragments.cpp net/test_secure_session.cpp net/test_udp_channel.cpp
+          net/test_wire_golden.cpp net/test_wire_codec.cpp
   LIBS tele::net tele_rt_guard LABELS threaded)
+target_compile_definitions(test_net PRIVATE
+  TELE_WIRE_GOLDEN="${CMAKE_CURRENT_SOURCE_DIR}/net/golden/wire_v1.txt")
 tele_add_test(test_config
   SOURCES config/test_profile.cpp config/test_motion_model_file.cpp
   LIBS tele::config)

@@ -611,13 +611,13 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
 
 TEST_CASE("camera controls round-trip for every op with the documented layout") {
   CHECK(typeOf(zoomControl(1)) == MsgType::kCameraControl);
-  CHECK(payloadSize(MsgType::kCameraControl) == kCameraControlSize);
-  CHECK(kCameraControlSize == 40);
+  CHECK(payloadSize(MsgType::kCameraControl) == CameraControlMsg::kSize);
+  CHECK(CameraControlMsg::kSize == 40);
 
   const auto b = encoded(panTiltStepsControl(-1000, 7), 5, 6);
-  REQUIRE(b.size() == kHeaderSize + kCameraControlSize);
+  REQUIRE(b.size() == kHeaderSize + CameraControlMsg::kSize);
   CHECK(b[5] == 17);
-  CHECK(b[12] == kCameraControlSize);  // payload length
+  CHECK(b[12] == CameraControlMsg::kSize);  // payload length
   CHECK(b[kCcOp] == 2);
   CHECK(b[kCcOn] == 0);
   CHECK(getU16(b, kCcPan) == static_cast<uint16_t>(-1000));  // two's complement, little-endian
@@ -669,14 +669,14 @@ TEST_CASE("camera controls round-trip for every op with the documented layout") 
 
 TEST_CASE("camera state round-trips with the documented layout") {
   CHECK(typeOf(sampleCameraState()) == MsgType::kCameraState);
-  CHECK(payloadSize(MsgType::kCameraState) == kCameraStateSize);
-  CHECK(kCameraStateSize == 48);
+  CHECK(payloadSize(MsgType::kCameraState) == CameraStateMsg::kSize);
+  CHECK(CameraStateMsg::kSize == 48);
 
   const CameraStateMsg s = sampleCameraState();
   const auto b = encoded(s, 9, -9);
-  REQUIRE(b.size() == kHeaderSize + kCameraStateSize);
+  REQUIRE(b.size() == kHeaderSize + CameraStateMsg::kSize);
   CHECK(b[5] == 18);
-  CHECK(b[12] == kCameraStateSize);
+  CHECK(b[12] == CameraStateMsg::kSize);
   CHECK(getF64(b, kCsPan) == s.pan_rad);
   CHECK(getF64(b, kCsTilt) == s.tilt_rad);
   CHECK(getF64(b, kCsHfov) == s.hfov_rad);
@@ -726,10 +726,10 @@ TEST_CASE("malformed camera controls are rejected with their reasons") {
   SUBCASE("wrong payload size") {
     auto b = encoded(zoomControl(1));
     b.push_back(0);
-    putU16(b, 12, static_cast<uint16_t>(kCameraControlSize + 1));
+    putU16(b, 12, static_cast<uint16_t>(CameraControlMsg::kSize + 1));
     CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
     b.resize(b.size() - 2);
-    putU16(b, 12, static_cast<uint16_t>(kCameraControlSize - 1));
+    putU16(b, 12, static_cast<uint16_t>(CameraControlMsg::kSize - 1));
     CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
     // A camera state's 48 bytes labelled as a control.
     b = encoded(sampleCameraState());
@@ -828,7 +828,7 @@ TEST_CASE("malformed camera states are rejected with their reasons") {
   SUBCASE("wrong payload size") {
     auto b = good;
     b.pop_back();
-    putU16(b, 12, static_cast<uint16_t>(kCameraStateSize - 1));
+    putU16(b, 12, static_cast<uint16_t>(CameraStateMsg::kSize - 1));
     CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
     b = encoded(zoomControl(1));  // a control's 40 bytes labelled as a state
     b[5] = static_cast<uint8_t>(MsgType::kCameraState);
@@ -929,14 +929,14 @@ TEST_CASE("a command carries its flags: kCommandReportResult round-trips, other 
 
 TEST_CASE("motion reports round-trip every field with the documented layout") {
   CHECK(typeOf(sampleMotionReport()) == MsgType::kMotionReport);
-  CHECK(payloadSize(MsgType::kMotionReport) == kMotionReportSize);
-  CHECK(kMotionReportSize == 204);
+  CHECK(payloadSize(MsgType::kMotionReport) == MotionReportMsg::kSize);
+  CHECK(MotionReportMsg::kSize == 204);
 
   const MotionReportMsg r = sampleMotionReport();
   const auto b = encoded(r, 31, -31);
-  REQUIRE(b.size() == kHeaderSize + kMotionReportSize);
+  REQUIRE(b.size() == kHeaderSize + MotionReportMsg::kSize);
   CHECK(b[5] == 19);
-  CHECK(getU16(b, 12) == kMotionReportSize);
+  CHECK(getU16(b, 12) == MotionReportMsg::kSize);
   CHECK(b[kMrEvent] == 2);
   CHECK(std::all_of(b.begin() + kMrReserved1, b.begin() + kMrReserved1 + 3,
                     [](uint8_t x) { return x == 0; }));
@@ -1009,7 +1009,7 @@ TEST_CASE("malformed motion reports are rejected with their reasons") {
   SUBCASE("wrong payload size") {
     auto b = good;
     b.pop_back();
-    putU16(b, 12, static_cast<uint16_t>(kMotionReportSize - 1));
+    putU16(b, 12, static_cast<uint16_t>(MotionReportMsg::kSize - 1));
     CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
     b = encoded(sampleArmState());  // an arm state's 120 bytes labelled as a report
     b[5] = static_cast<uint8_t>(MsgType::kMotionReport);
@@ -1087,14 +1087,14 @@ TEST_CASE("malformed motion reports are rejected with their reasons") {
 
 TEST_CASE("arm states round-trip every field with the documented layout") {
   CHECK(typeOf(sampleArmState()) == MsgType::kArmState);
-  CHECK(payloadSize(MsgType::kArmState) == kArmStateSize);
-  CHECK(kArmStateSize == 120);
+  CHECK(payloadSize(MsgType::kArmState) == ArmStateMsg::kSize);
+  CHECK(ArmStateMsg::kSize == 120);
 
   const ArmStateMsg a = sampleArmState();
   const auto b = encoded(a, 41, 42);
-  REQUIRE(b.size() == kHeaderSize + kArmStateSize);
+  REQUIRE(b.size() == kHeaderSize + ArmStateMsg::kSize);
   CHECK(b[5] == 20);
-  CHECK(getU16(b, 12) == kArmStateSize);
+  CHECK(getU16(b, 12) == ArmStateMsg::kSize);
   CHECK(static_cast<int64_t>(getU64(b, kAsSampledNs)) == a.sampled_ns);
   checkPoseAt(b, kAsPose, a.X_base_hand);
   for (size_t i = 0; i < kArmJoints; ++i) {
@@ -1139,7 +1139,7 @@ TEST_CASE("malformed arm states are rejected with their reasons") {
   SUBCASE("wrong payload size") {
     auto b = good;
     b.push_back(0);
-    putU16(b, 12, static_cast<uint16_t>(kArmStateSize + 1));
+    putU16(b, 12, static_cast<uint16_t>(ArmStateMsg::kSize + 1));
     CHECK(decodeBytes(b) == DecodeError::kBadPayloadSize);
     b = encoded(sampleMotionReport());  // a report's 204 bytes labelled as an arm state
     b[5] = static_cast<uint8_t>(MsgType::kArmState);
@@ -1200,14 +1200,14 @@ TEST_CASE("malformed arm states are rejected with their reasons") {
 
 TEST_CASE("e-stop requests round-trip with the documented layout") {
   CHECK(typeOf(EStopMsg{}) == MsgType::kEStop);
-  CHECK(payloadSize(MsgType::kEStop) == kEStopSize);
-  CHECK(kEStopSize == 8);
+  CHECK(payloadSize(MsgType::kEStop) == EStopMsg::kSize);
+  CHECK(EStopMsg::kSize == 8);
   for (const EStopAction a : {EStopAction::kEngage, EStopAction::kClear}) {
     CAPTURE(static_cast<int>(a));
     const auto b = encoded(EStopMsg{a, 0x11223344u}, 12, 34);
-    REQUIRE(b.size() == kHeaderSize + kEStopSize);
+    REQUIRE(b.size() == kHeaderSize + EStopMsg::kSize);
     CHECK(b[5] == 6);
-    CHECK(getU16(b, 12) == kEStopSize);
+    CHECK(getU16(b, 12) == EStopMsg::kSize);
     CHECK(b[kHeaderSize] == static_cast<uint8_t>(a));
     CHECK(std::all_of(b.begin() + kHeaderSize + 1, b.begin() + kHeaderSize + 4,
                       [](uint8_t x) { return x == 0; }));
@@ -1255,11 +1255,11 @@ TEST_CASE("malformed e-stop requests are rejected with their reasons") {
 
 TEST_CASE("safety states round-trip with the documented layout") {
   CHECK(typeOf(SafetyStateMsg{}) == MsgType::kSafetyState);
-  CHECK(payloadSize(MsgType::kSafetyState) == kSafetyStateSize);
-  CHECK(kSafetyStateSize == 16);
+  CHECK(payloadSize(MsgType::kSafetyState) == SafetyStateMsg::kSize);
+  CHECK(SafetyStateMsg::kSize == 16);
   const SafetyStateMsg s{true, SafetyStop::kJointSpeed, 0xA1A2A3A4u, 0xB1B2B3B4u, 0xC1C2C3C4u};
   const auto b = encoded(s, 3, 4);
-  REQUIRE(b.size() == kHeaderSize + kSafetyStateSize);
+  REQUIRE(b.size() == kHeaderSize + SafetyStateMsg::kSize);
   CHECK(b[5] == 7);
   CHECK(b[kHeaderSize] == 1);
   CHECK(b[kHeaderSize + 1] == 5);

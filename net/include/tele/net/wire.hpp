@@ -17,140 +17,14 @@
 //       24       payload
 //
 // Poses are a position (3 float64: x, y, z in m) then a quaternion (4 float64: w, x, y, z) that
-// must be of unit norm (within 1e-3, else kBadQuaternion); positions farther than
-// kMaxCommandRange_m from the base are rejected (kOutOfRange). float64 fields must be finite
+// must be of unit norm (within kUnitQuatTolerance, else kBadQuaternion); positions farther than
+// kMaxCommandRange_m from the base are rejected (kOutOfRange). float fields must be finite
 // (kNonFinite). Integers are unsigned unless marked int16 or int64 (two's complement);
-// timestamps are int64 ns.
+// timestamps are int64 ns. A datagram with several faults gets the first of kBadFlags,
+// kNonFinite, kBadQuaternion, kOutOfRange it has.
 //
-// kCommand payload (64 bytes, master -> slave):
-//
-//   offset size  field
-//        0   56  hand target pose in the robot base frame
-//       56    4  buttons (tele::ButtonBits)
-//       60    4  flags (kCommandReportResult; undefined bits rejected as kBadFlags)
-//
-// kFtSample payload (104 bytes, slave -> master):
-//
-//   offset size  field
-//        0    8  sample index
-//        8    8  sensing time, int64: ns on the slave's clock
-//       16   24  force, N, sensor frame
-//       40   24  torque, N m, sensor frame
-//       64   32  orientation of the sensor in the base frame (unit quaternion)
-//       96    1  contact (0 or 1)
-//       97    7  reserved (0)
-//
-// kHeartbeat payload (64 bytes, both ways):
-//
-//   offset size  field
-//        0    1  role (Role, 1..2)
-//        1    3  reserved (0)
-//        4    4  last sequence number received
-//        8   56  hand pose (slave: current; master: current target)
-//
-// kClockPing payload (16 bytes): ping id u32, 4 reserved (0), t1 int64.
-// kClockPong payload (32 bytes): ping id u32, 4 reserved (0), t1, t2, t3 int64 (t3 >= t2).
-//
-// kEStop payload (8 bytes, master -> slave, on the control socket): engages or clears the
-// slave's latched emergency stop. Engaged, the slave holds the arm and refuses every command
-// until a clear arrives; a clear older (header sender timestamp) than the newest engage of the
-// same master is ignored, so that a delayed clear cannot release a newer stop. The master
-// repeats its request with its heartbeats until the slave's kSafetyState agrees:
-//
-//   offset size  field
-//        0    1  action (EStopAction, 1..2)
-//        1    3  reserved (0)
-//        4    4  request id (any value; echoed as kSafetyState's last e-stop request)
-//
-// kSafetyState payload (16 bytes, slave -> master, on the control socket): the slave's safety
-// state, sent with every heartbeat and at once when the e-stop changes:
-//
-//   offset size  field
-//        0    1  e-stop engaged (0 or 1)
-//        1    1  last stop (SafetyStop, 0..6): why the slave last held the arm
-//        2    1  resume guard (0 or 1): the watchdog held the arm, and the slave obeys only a
-//                target near the held hand until one is obeyed (the master re-anchors to it)
-//        3    1  reserved (0)
-//        4    4  request id of the last kEStop applied (0: none yet)
-//        8    4  stops: times the slave held the arm for safety (every reason; wraps)
-//       12    4  refused: commands refused for safety (e-stop, workspace, contact; wraps)
-//
-// kVideoFragment payload (a slice of one encoded camera frame, slave -> master, on its own
-// socket; see video_fragmenter.hpp and frame_reassembly.hpp):
-//
-//   offset size  field
-//        0    4  frame id
-//        4    2  fragment index (< fragment count)
-//        6    2  fragment count (>= 1)
-//        8    8  capture time: ns on the slave's clock
-//       16    4  frame bytes: size of the whole encoded frame (<= kMaxFrameBytes)
-//       20    4  offset of this fragment's bytes in the frame
-//       24    2  width (px, > 0)
-//       26    2  height (px, > 0)
-//       28    1  codec (VideoCodec; 1 = JPEG)
-//       29    1  quality (encoder setting, 0..255, not checked)
-//       30    2  reserved (0)
-//       32       fragment bytes, to the end of the datagram (offset + size <= frame bytes)
-//
-// kCameraControl payload (40 bytes, master -> slave, on the control socket). Fields the op does
-// not use must be zero; doubles must be finite:
-//
-//   offset size  field
-//        0    1  op (CameraOp, 1..5)
-//        1    1  on (0 or 1; kFollowHand)
-//        2    2  zoom steps, int16 (kZoomSteps; |v| <= kMaxCameraZoomSteps)
-//        4    2  pan steps, int16 (kPanTiltSteps; |v| <= kMaxCameraPanTiltSteps)
-//        6    2  tilt steps, int16 (kPanTiltSteps; |v| <= kMaxCameraPanTiltSteps)
-//        8    4  control id
-//       12    4  reserved (0)
-//       16    8  pan, rad (kSetPanTilt; |v| <= pi)
-//       24    8  tilt, rad (kSetPanTilt; |v| <= pi/2)
-//       32    8  horizontal field of view, rad (kSetZoom; 0 < v < pi)
-//
-// kCameraState payload (48 bytes, slave -> master, on the control socket):
-//
-//   offset size  field
-//        0    8  pan, rad (|v| <= pi)
-//        8    8  tilt, rad (|v| <= pi/2)
-//       16    8  horizontal field of view, rad (0 < v < pi)
-//       24    4  last control id applied
-//       28    4  frames sent
-//       32    4  frame rate, float32 (frames/s, 0 < v <= kMaxCameraFps)
-//       36    2  width (px, > 0)
-//       38    2  height (px, > 0)
-//       40    1  JPEG quality (1..100)
-//       41    1  follow hand (0 or 1)
-//       42    6  reserved (0)
-//
-// kMotionReport payload (204 bytes, slave -> master, on the control socket). Times are int64 ns
-// on the slave's clock except the command's send time, which is on the master's:
-//
-//   offset size  field
-//        0    1  event (MotionEvent, 1..5)
-//        1    3  reserved (0)
-//        4    4  motion id
-//        8    4  command seq (header seq of the command the event is about)
-//       12    4  replans (commands accepted in this motion so far)
-//       16    4  reserved (0)
-//       20    8  command sent, int64: that command's header sender timestamp (master clock)
-//       28    8  command received, int64 (slave clock)
-//       36    8  motion start, int64: the motion's first command applied (slave clock)
-//       44    8  segment start, int64: the latest (re)plan applied (slave clock)
-//       52    8  event time, int64 (slave clock)
-//       60   56  hand pose when the motion started
-//      116   56  hand pose at the event
-//      172   24  hand position at the latest (re)plan, m (within kMaxCommandRange_m)
-//      196    8  L, mm: distance of the latest (re)plan (0 <= v <= kMaxMotionDistance_mm)
-//
-// kArmState payload (120 bytes, slave -> master, on the control socket):
-//
-//   offset size  field
-//        0    8  sampled, int64: ns on the slave's clock, the control tick the state is from
-//        8   56  hand pose
-//       64   48  joint angles, 6 float64, rad (|v| <= kMaxJointAngle_rad)
-//      112    4  motion id (of the current or the last motion)
-//      116    1  moving (0 or 1)
-//      117    3  reserved (0)
+// Each message's payload is its struct's field list (`fields`, below, in wire order, with the
+// offsets), read and written by the table-driven codec (wire_codec.hpp).
 //
 // Decoding is hostile-input safe: every read is bounds-checked, and each rejected datagram gets
 // one DecodeError reason, which receivers count (RejectCounters) and report in their metrics.
@@ -182,6 +56,8 @@ inline constexpr size_t kMaxLinkDatagram = 1472;
 inline constexpr size_t kMaxDatagram = kMaxLinkDatagram - 40;
 // Largest hand position accepted in a command (m from the base); beyond is an attack or a bug.
 inline constexpr double kMaxCommandRange_m = 5.0;
+// How far from 1 a quaternion's norm may be.
+inline constexpr double kUnitQuatTolerance = 1e-3;
 // Size of the fixed part of a kVideoFragment payload; the fragment's bytes follow it.
 inline constexpr size_t kVideoFragmentFixedSize = 32;
 // Most frame bytes one kVideoFragment datagram can carry (1376).
@@ -189,21 +65,12 @@ inline constexpr size_t kMaxVideoFragmentData =
     kMaxDatagram - kHeaderSize - kVideoFragmentFixedSize;
 // Largest encoded video frame the protocol describes (16 MiB); larger frame_bytes are rejected.
 inline constexpr uint32_t kMaxFrameBytes = 16u << 20;
-// Payload sizes of the camera messages (bytes).
-inline constexpr size_t kCameraControlSize = 40;
-inline constexpr size_t kCameraStateSize = 48;
 // Largest |zoom_steps| in one CameraControlMsg.
 inline constexpr int16_t kMaxCameraZoomSteps = 100;
 // Largest |pan_steps| and |tilt_steps| in one CameraControlMsg.
 inline constexpr int16_t kMaxCameraPanTiltSteps = 1000;
 // Highest frame rate a CameraStateMsg may report (frames/s).
 inline constexpr float kMaxCameraFps = 1000.0f;
-// Payload sizes of the synchronisation messages (bytes).
-inline constexpr size_t kMotionReportSize = 204;
-inline constexpr size_t kArmStateSize = 120;
-// Payload sizes of the safety messages (bytes).
-inline constexpr size_t kEStopSize = 8;
-inline constexpr size_t kSafetyStateSize = 16;
 // Longest (re)plan distance a MotionReportMsg may report (mm); far beyond any arm's reach.
 inline constexpr double kMaxMotionDistance_mm = 1e4;
 // Largest |joint angle| an ArmStateMsg may report (rad): two turns either way.
@@ -232,182 +99,6 @@ struct Header {
   int64_t sender_ns = 0;
 };
 
-// CommandMsg::flags bit: the sender waits for this command's outcome: the slave reports
-// kUnchanged or kRefused too, not only motions.
-inline constexpr uint32_t kCommandReportResult = 1u << 0;
-
-struct CommandMsg {
-  Pose X_base_hand;      // hand target in the robot base frame
-  uint32_t buttons = 0;  // tele::ButtonBits
-  uint32_t flags = 0;    // kCommandReportResult; other bits are rejected (kBadFlags)
-};
-
-struct FtSampleMsg {
-  uint64_t sample_index = 0;  // contiguous from the slave's first sample
-  int64_t sensed_ns = 0;      // slave clock, the moment the sensor was read
-  Wrench w_sensor;            // sensor frame
-  Quat R_base_sensor = Quat::Identity();
-  bool contact = false;
-};
-
-struct HeartbeatMsg {
-  Role role = Role::kMaster;
-  uint32_t last_seq_received = 0;
-  Pose X_base_hand;  // slave: the hand's current pose; master: its current hand target
-};
-
-struct ClockPingMsg {
-  uint32_t ping_id = 0;
-  int64_t t1_ns = 0;  // master clock, when sent
-};
-
-struct ClockPongMsg {
-  uint32_t ping_id = 0;
-  int64_t t1_ns = 0;  // echoed from the ping
-  int64_t t2_ns = 0;  // slave clock, ping received
-  int64_t t3_ns = 0;  // slave clock, pong sent
-};
-
-enum class VideoCodec : uint8_t { kJpeg = 1 };
-
-// One fragment of an encoded video frame. `data` is not owned: encode() copies it into the
-// datagram; decode() points it into the datagram it decoded (valid as long as those bytes are).
-struct VideoFragmentMsg {
-  uint32_t frame_id = 0;
-  uint16_t fragment_index = 0;  // 0 .. fragment_count - 1
-  uint16_t fragment_count = 1;
-  int64_t capture_ns = 0;    // slave clock, when the frame was captured
-  uint32_t frame_bytes = 0;  // size of the whole encoded frame
-  uint32_t offset = 0;       // where `data` goes in the frame
-  uint16_t width = 0;        // px
-  uint16_t height = 0;       // px
-  VideoCodec codec = VideoCodec::kJpeg;
-  uint8_t quality = 0;  // encoder quality setting, carried as is
-  std::span<const uint8_t> data;
-};
-
-enum class CameraOp : uint8_t {
-  kZoomSteps = 1,     // zoom by zoom_steps (> 0: in)
-  kPanTiltSteps = 2,  // pan by pan_steps (> 0: left) and tilt by tilt_steps (> 0: up)
-  kSetPanTilt = 3,    // turn to pan_rad, tilt_rad from the home direction
-  kFollowHand = 4,    // follow-hand mode on or off
-  kSetZoom = 5,       // set the horizontal field of view to hfov_rad
-};
-
-// One camera control, master -> slave. Only the fields of `op` are meaningful; the others must be
-// zero (the decoder rejects a message that sets them, as kOutOfRange). Angles as in
-// tele::CameraState: from the camera's home direction, pan > 0 to the left, tilt > 0 up.
-struct CameraControlMsg {
-  CameraOp op = CameraOp::kZoomSteps;
-  int16_t zoom_steps = 0;   // kZoomSteps: > 0 zooms in (|v| <= kMaxCameraZoomSteps)
-  int16_t pan_steps = 0;    // kPanTiltSteps: > 0 pans left (|v| <= kMaxCameraPanTiltSteps)
-  int16_t tilt_steps = 0;   // kPanTiltSteps: > 0 tilts up (|v| <= kMaxCameraPanTiltSteps)
-  double pan_rad = 0.0;     // kSetPanTilt: absolute (rad, |v| <= pi)
-  double tilt_rad = 0.0;    // kSetPanTilt: absolute (rad, |v| <= pi/2)
-  double hfov_rad = 0.0;    // kSetZoom: horizontal field of view (rad, 0 < v < pi)
-  bool on = false;          // kFollowHand: true turns follow-hand on
-  uint32_t control_id = 0;  // any value; echoed as CameraStateMsg::last_control_id once applied
-};
-
-// What the slave's camera is doing now, slave -> master.
-struct CameraStateMsg {
-  double pan_rad = 0.0;   // from the home direction, > 0 left (rad, |v| <= pi)
-  double tilt_rad = 0.0;  // from the home direction, > 0 up (rad, |v| <= pi/2)
-  double hfov_rad = 0.0;  // horizontal field of view (rad, 0 < v < pi)
-  bool follow_hand = false;
-  uint32_t last_control_id = 0;  // control_id of the newest CameraControlMsg applied
-  uint16_t width = 0;            // px, > 0
-  uint16_t height = 0;           // px, > 0
-  float fps = 0.0f;              // configured frame rate (frames/s, 0 < v <= kMaxCameraFps)
-  uint8_t quality = 0;           // JPEG quality, 1..100
-  uint32_t frames_sent = 0;      // frames sent since the camera started (wraps)
-};
-
-// What a MotionReportMsg reports about the arm's motion.
-enum class MotionEvent : uint8_t {
-  kStarted = 1,    // a motion from rest began (the command that started it)
-  kCompleted = 2,  // the arm came to rest at its target (the command whose plan completed)
-  kStopped = 3,    // the arm came to rest short of its target (held, or the path left its reach)
-  kUnchanged = 4,  // a reporting command asked for the pose the arm already had: nothing to do
-  kRefused = 5,    // a reporting command was refused (unreachable or invalid): the arm did not move
-};
-
-// One event of a commanded motion, slave -> master: the master times the real arm with it (the
-// motion-time model Fro(L)) and holds its VR arm in step. Poses are the hand in the robot base
-// frame; times marked slave clock are ns on the slave's monotonic clock.
-struct MotionReportMsg {
-  MotionEvent event = MotionEvent::kStarted;
-  uint32_t motion_id = 0;           // slave's motion counter (increments per motion from rest)
-  uint32_t command_seq = 0;         // header seq of the command the event is about
-  uint32_t replans = 0;             // commands accepted in this motion so far (>= 1 once started)
-  int64_t command_sent_ns = 0;      // that command's header sender_ns (master clock)
-  int64_t command_received_ns = 0;  // slave clock: when the slave received it
-  int64_t motion_start_ns = 0;      // slave clock: the motion's first command applied
-  int64_t segment_start_ns = 0;     // slave clock: the latest (re)plan applied
-  int64_t event_ns = 0;             // slave clock: when the event happened
-  Pose X_start;                     // hand pose when the motion started
-  Pose X_final;                     // hand pose at the event (completed: where it came to rest)
-  Vec3 p_segment_start = Vec3::Zero();  // hand position at the latest (re)plan (m)
-  double L_mm = 0.0;  // distance of the latest (re)plan: |target - p_segment_start| (mm)
-};
-
-// The arm's state at one control tick, slave -> master, sent periodically: the master draws the
-// real arm from it and measures the discrepancy between the VR arm and the real one.
-struct ArmStateMsg {
-  int64_t sampled_ns = 0;               // slave clock: the control tick the state is from
-  Pose X_base_hand;                     // hand pose
-  JointVector q = JointVector::Zero();  // joint angles (rad)
-  uint32_t motion_id = 0;               // the current motion, or the last one when at rest
-  bool moving = false;
-};
-
-// What a kEStop asks of the slave.
-enum class EStopAction : uint8_t {
-  kEngage = 1,  // hold the arm and refuse every command until cleared (latched)
-  kClear = 2,   // release the latch: commands are obeyed again
-};
-
-// Engage or clear the slave's e-stop, master -> slave.
-struct EStopMsg {
-  EStopAction action = EStopAction::kEngage;
-  uint32_t request_id = 0;  // any value; echoed as SafetyStateMsg::last_estop_id once applied
-};
-
-// Why the slave last held the arm for safety (SafetyStateMsg::last_stop).
-enum class SafetyStop : uint8_t {
-  kNone = 0,
-  kWatchdog = 1,    // nothing valid from the master for safety.link_timeout_ms
-  kEStop = 2,       // the e-stop was engaged
-  kWorkspace = 3,   // the hand was found outside the workspace box
-  kHandSpeed = 4,   // the hand moved faster than safety.max_hand_speed_m_per_s
-  kJointSpeed = 5,  // a joint moved faster than safety.max_joint_speed_rad_per_s
-  kContact = 6,     // the contact force passed safety.contact_stop_N
-};
-
-// The slave's safety state, slave -> master.
-struct SafetyStateMsg {
-  bool estop_engaged = false;
-  SafetyStop last_stop = SafetyStop::kNone;
-  uint32_t last_estop_id = 0;  // request id of the newest EStopMsg applied (0: none)
-  uint32_t stops = 0;          // times the arm was held for safety, every reason (wraps)
-  uint32_t refused = 0;        // commands refused for safety (wraps)
-  bool resume_guard = false;   // after a watchdog stop: only a target near the held hand
-};
-
-// Stable snake_case name of a safety stop reason, as used in metrics ("none", "watchdog",
-// "estop", "workspace", "hand_speed", "joint_speed", "contact"). Real-time safe.
-const char* safetyStopName(SafetyStop s) noexcept;
-
-// New alternatives are appended, so that the index of each existing one stays.
-using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
-                             VideoFragmentMsg, CameraControlMsg, CameraStateMsg, MotionReportMsg,
-                             ArmStateMsg, EStopMsg, SafetyStateMsg>;
-
-struct Message {
-  Header header;
-  Payload payload;
-};
-
 enum class DecodeError : uint8_t {
   kOk = 0,
   kTruncated,        // shorter than the header
@@ -429,6 +120,359 @@ inline constexpr size_t kDecodeErrorCount = static_cast<size_t>(DecodeError::kCo
 
 // Stable snake_case name of a reason, as used in metrics ("truncated", "bad_magic", ...).
 const char* decodeErrorName(DecodeError e) noexcept;
+
+// CommandMsg::flags bit: the sender waits for this command's outcome: the slave reports
+// kUnchanged or kRefused too, not only motions.
+inline constexpr uint32_t kCommandReportResult = 1u << 0;
+
+// Master -> slave: the hand target.
+struct CommandMsg {
+  static constexpr MsgType kType = MsgType::kCommand;
+  static constexpr size_t kSize = 64;
+  Pose X_base_hand;      // hand target in the robot base frame
+  uint32_t buttons = 0;  // tele::ButtonBits
+  uint32_t flags = 0;    // kCommandReportResult; other bits are rejected (kBadFlags)
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.pose(m.X_base_hand);  //  0  56
+    io.u32(m.buttons);       // 56   4
+    io.u32(m.flags);         // 60   4
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
+// Slave -> master: one force-torque sample.
+struct FtSampleMsg {
+  static constexpr MsgType kType = MsgType::kFtSample;
+  static constexpr size_t kSize = 104;
+  uint64_t sample_index = 0;              // contiguous from the slave's first sample
+  int64_t sensed_ns = 0;                  // slave clock, the moment the sensor was read
+  Wrench w_sensor;                        // sensor frame: force (N), torque (N m)
+  Quat R_base_sensor = Quat::Identity();  // orientation of the sensor in the base frame
+  bool contact = false;
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.u64(m.sample_index);         //   0   8
+    io.i64(m.sensed_ns);            //   8   8
+    io.vec3(m.w_sensor.force_N);    //  16  24
+    io.vec3(m.w_sensor.torque_Nm);  //  40  24
+    io.quat(m.R_base_sensor);       //  64  32
+    io.flag(m.contact);             //  96   1
+    io.reserved(7);                 //  97   7
+  }
+};
+
+// Both ways: liveness, role, and the hand.
+struct HeartbeatMsg {
+  static constexpr MsgType kType = MsgType::kHeartbeat;
+  static constexpr size_t kSize = 64;
+  Role role = Role::kMaster;
+  uint32_t last_seq_received = 0;
+  Pose X_base_hand;  // slave: the hand's current pose; master: its current hand target
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.enumeration(m.role, Role::kMaster, Role::kSlave);  //  0   1
+    io.reserved(3);                                       //  1   3
+    io.u32(m.last_seq_received);                          //  4   4
+    io.pose(m.X_base_hand);                               //  8  56
+  }
+};
+
+struct ClockPingMsg {
+  static constexpr MsgType kType = MsgType::kClockPing;
+  static constexpr size_t kSize = 16;
+  uint32_t ping_id = 0;
+  int64_t t1_ns = 0;  // master clock, when sent
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.u32(m.ping_id);  //  0  4
+    io.reserved(4);     //  4  4
+    io.i64(m.t1_ns);    //  8  8
+  }
+};
+
+struct ClockPongMsg {
+  static constexpr MsgType kType = MsgType::kClockPong;
+  static constexpr size_t kSize = 32;
+  uint32_t ping_id = 0;
+  int64_t t1_ns = 0;  // echoed from the ping
+  int64_t t2_ns = 0;  // slave clock, ping received
+  int64_t t3_ns = 0;  // slave clock, pong sent (>= t2)
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.u32(m.ping_id);  //  0  4
+    io.reserved(4);     //  4  4
+    io.i64(m.t1_ns);    //  8  8
+    io.i64(m.t2_ns);    // 16  8
+    io.i64(m.t3_ns);    // 24  8
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
+enum class VideoCodec : uint8_t { kJpeg = 1 };
+
+// One fragment of an encoded video frame, slave -> master on its own socket (see
+// video_fragmenter.hpp and frame_reassembly.hpp): a fixed part, then the fragment's bytes to the
+// end of the datagram. `data` is not owned: encode() copies it into the datagram; decode() points
+// it into the datagram it decoded (valid as long as those bytes are).
+struct VideoFragmentMsg {
+  static constexpr MsgType kType = MsgType::kVideoFragment;
+  static constexpr size_t kSize = kVideoFragmentFixedSize;
+  static constexpr bool kTrailing = true;
+  uint32_t frame_id = 0;
+  uint16_t fragment_index = 0;  // 0 .. fragment_count - 1
+  uint16_t fragment_count = 1;  // >= 1
+  int64_t capture_ns = 0;       // slave clock, when the frame was captured
+  uint32_t frame_bytes = 0;     // size of the whole encoded frame (<= kMaxFrameBytes)
+  uint32_t offset = 0;          // where `data` goes in the frame (offset + size <= frame_bytes)
+  uint16_t width = 0;           // px, > 0
+  uint16_t height = 0;          // px, > 0
+  VideoCodec codec = VideoCodec::kJpeg;
+  uint8_t quality = 0;  // encoder quality setting, carried as is
+  std::span<const uint8_t> data;
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.u32(m.frame_id);                                             //  0  4
+    io.u16(m.fragment_index);                                       //  4  2
+    io.u16(m.fragment_count);                                       //  6  2
+    io.i64(m.capture_ns);                                           //  8  8
+    io.u32(m.frame_bytes);                                          // 16  4
+    io.u32(m.offset);                                               // 20  4
+    io.u16(m.width);                                                // 24  2
+    io.u16(m.height);                                               // 26  2
+    io.enumeration(m.codec, VideoCodec::kJpeg, VideoCodec::kJpeg);  // 28  1
+    io.u8(m.quality);                                               // 29  1
+    io.reserved(2);                                                 // 30  2
+    io.rest(m.data);                                                // 32
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
+enum class CameraOp : uint8_t {
+  kZoomSteps = 1,     // zoom by zoom_steps (> 0: in)
+  kPanTiltSteps = 2,  // pan by pan_steps (> 0: left) and tilt by tilt_steps (> 0: up)
+  kSetPanTilt = 3,    // turn to pan_rad, tilt_rad from the home direction
+  kFollowHand = 4,    // follow-hand mode on or off
+  kSetZoom = 5,       // set the horizontal field of view to hfov_rad
+};
+
+// One camera control, master -> slave. Only the fields of `op` are meaningful; the others must be
+// zero (the decoder rejects a message that sets them, as kOutOfRange). Angles as in
+// tele::CameraState: from the camera's home direction, pan > 0 to the left, tilt > 0 up.
+struct CameraControlMsg {
+  static constexpr MsgType kType = MsgType::kCameraControl;
+  static constexpr size_t kSize = 40;
+  CameraOp op = CameraOp::kZoomSteps;
+  int16_t zoom_steps = 0;   // kZoomSteps: > 0 zooms in (|v| <= kMaxCameraZoomSteps)
+  int16_t pan_steps = 0;    // kPanTiltSteps: > 0 pans left (|v| <= kMaxCameraPanTiltSteps)
+  int16_t tilt_steps = 0;   // kPanTiltSteps: > 0 tilts up (|v| <= kMaxCameraPanTiltSteps)
+  double pan_rad = 0.0;     // kSetPanTilt: absolute (rad, |v| <= pi)
+  double tilt_rad = 0.0;    // kSetPanTilt: absolute (rad, |v| <= pi/2)
+  double hfov_rad = 0.0;    // kSetZoom: horizontal field of view (rad, 0 < v < pi)
+  bool on = false;          // kFollowHand: true turns follow-hand on
+  uint32_t control_id = 0;  // any value; echoed as CameraStateMsg::last_control_id once applied
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.enumeration(m.op, CameraOp::kZoomSteps, CameraOp::kSetZoom);  //  0  1
+    io.flag(m.on);                                                   //  1  1
+    io.i16(m.zoom_steps);                                            //  2  2
+    io.i16(m.pan_steps);                                             //  4  2
+    io.i16(m.tilt_steps);                                            //  6  2
+    io.u32(m.control_id);                                            //  8  4
+    io.reserved(4);                                                  // 12  4
+    io.f64(m.pan_rad);                                               // 16  8
+    io.f64(m.tilt_rad);                                              // 24  8
+    io.f64(m.hfov_rad);                                              // 32  8
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
+// What the slave's camera is doing now, slave -> master.
+struct CameraStateMsg {
+  static constexpr MsgType kType = MsgType::kCameraState;
+  static constexpr size_t kSize = 48;
+  double pan_rad = 0.0;   // from the home direction, > 0 left (rad, |v| <= pi)
+  double tilt_rad = 0.0;  // from the home direction, > 0 up (rad, |v| <= pi/2)
+  double hfov_rad = 0.0;  // horizontal field of view (rad, 0 < v < pi)
+  bool follow_hand = false;
+  uint32_t last_control_id = 0;  // control_id of the newest CameraControlMsg applied
+  uint16_t width = 0;            // px, > 0
+  uint16_t height = 0;           // px, > 0
+  float fps = 0.0f;              // configured frame rate (frames/s, 0 < v <= kMaxCameraFps)
+  uint8_t quality = 0;           // JPEG quality, 1..100
+  uint32_t frames_sent = 0;      // frames sent since the camera started (wraps)
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.f64(m.pan_rad);          //  0  8
+    io.f64(m.tilt_rad);         //  8  8
+    io.f64(m.hfov_rad);         // 16  8
+    io.u32(m.last_control_id);  // 24  4
+    io.u32(m.frames_sent);      // 28  4
+    io.f32(m.fps);              // 32  4
+    io.u16(m.width);            // 36  2
+    io.u16(m.height);           // 38  2
+    io.u8(m.quality);           // 40  1
+    io.flag(m.follow_hand);     // 41  1
+    io.reserved(6);             // 42  6
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
+// What a MotionReportMsg reports about the arm's motion.
+enum class MotionEvent : uint8_t {
+  kStarted = 1,    // a motion from rest began (the command that started it)
+  kCompleted = 2,  // the arm came to rest at its target (the command whose plan completed)
+  kStopped = 3,    // the arm came to rest short of its target (held, or the path left its reach)
+  kUnchanged = 4,  // a reporting command asked for the pose the arm already had: nothing to do
+  kRefused = 5,    // a reporting command was refused (unreachable or invalid): the arm did not move
+};
+
+// One event of a commanded motion, slave -> master: the master times the real arm with it (the
+// motion-time model Fro(L)) and holds its VR arm in step. Poses are the hand in the robot base
+// frame; times marked slave clock are ns on the slave's monotonic clock.
+struct MotionReportMsg {
+  static constexpr MsgType kType = MsgType::kMotionReport;
+  static constexpr size_t kSize = 204;
+  MotionEvent event = MotionEvent::kStarted;
+  uint32_t motion_id = 0;           // slave's motion counter (increments per motion from rest)
+  uint32_t command_seq = 0;         // header seq of the command the event is about
+  uint32_t replans = 0;             // commands accepted in this motion so far (>= 1 once started)
+  int64_t command_sent_ns = 0;      // that command's header sender_ns (master clock)
+  int64_t command_received_ns = 0;  // slave clock: when the slave received it
+  int64_t motion_start_ns = 0;      // slave clock: the motion's first command applied
+  int64_t segment_start_ns = 0;     // slave clock: the latest (re)plan applied
+  int64_t event_ns = 0;             // slave clock: when the event happened
+  Pose X_start;                     // hand pose when the motion started
+  Pose X_final;                     // hand pose at the event (completed: where it came to rest)
+  Vec3 p_segment_start = Vec3::Zero();  // hand position at the latest (re)plan (m)
+  double L_mm = 0.0;  // distance of the latest (re)plan: |target - p_segment_start| (mm)
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.enumeration(m.event, MotionEvent::kStarted, MotionEvent::kRefused);  //   0   1
+    io.reserved(3);                                                         //   1   3
+    io.u32(m.motion_id);                                                    //   4   4
+    io.u32(m.command_seq);                                                  //   8   4
+    io.u32(m.replans);                                                      //  12   4
+    io.reserved(4);                                                         //  16   4
+    io.i64(m.command_sent_ns);                                              //  20   8
+    io.i64(m.command_received_ns);                                          //  28   8
+    io.i64(m.motion_start_ns);                                              //  36   8
+    io.i64(m.segment_start_ns);                                             //  44   8
+    io.i64(m.event_ns);                                                     //  52   8
+    io.pose(m.X_start);                                                     //  60  56
+    io.pose(m.X_final);                                                     // 116  56
+    io.position(m.p_segment_start);                                         // 172  24
+    io.f64(m.L_mm);                                                         // 196   8
+  }
+  [[nodiscard]] DecodeError check() const noexcept;  // 0 <= L_mm <= kMaxMotionDistance_mm
+};
+
+// The arm's state at one control tick, slave -> master, sent periodically: the master draws the
+// real arm from it and measures the discrepancy between the VR arm and the real one.
+struct ArmStateMsg {
+  static constexpr MsgType kType = MsgType::kArmState;
+  static constexpr size_t kSize = 120;
+  int64_t sampled_ns = 0;               // slave clock: the control tick the state is from
+  Pose X_base_hand;                     // hand pose
+  JointVector q = JointVector::Zero();  // joint angles (rad, |v| <= kMaxJointAngle_rad)
+  uint32_t motion_id = 0;               // the current motion, or the last one when at rest
+  bool moving = false;
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.i64(m.sampled_ns);                                 //   0   8
+    io.pose(m.X_base_hand);                               //   8  56
+    for (int i = 0; i < kArmJoints; ++i) io.f64(m.q[i]);  //  64  48
+    io.u32(m.motion_id);                                  // 112   4
+    io.flag(m.moving);                                    // 116   1
+    io.reserved(3);                                       // 117   3
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
+// What a kEStop asks of the slave.
+enum class EStopAction : uint8_t {
+  kEngage = 1,  // hold the arm and refuse every command until cleared (latched)
+  kClear = 2,   // release the latch: commands are obeyed again
+};
+
+// Engage or clear the slave's e-stop, master -> slave, on the control socket. Engaged, the
+// slave holds the arm and refuses every command until a clear arrives; a clear older (header
+// sender timestamp) than the newest engage of the same master is ignored, so that a delayed clear
+// cannot release a newer stop. The master repeats its request with its heartbeats until the
+// slave's SafetyStateMsg agrees.
+struct EStopMsg {
+  static constexpr MsgType kType = MsgType::kEStop;
+  static constexpr size_t kSize = 8;
+  EStopAction action = EStopAction::kEngage;
+  uint32_t request_id = 0;  // any value; echoed as SafetyStateMsg::last_estop_id once applied
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.enumeration(m.action, EStopAction::kEngage, EStopAction::kClear);  // 0  1
+    io.reserved(3);                                                       // 1  3
+    io.u32(m.request_id);                                                 // 4  4
+  }
+};
+
+// Why the slave last held the arm for safety (SafetyStateMsg::last_stop).
+enum class SafetyStop : uint8_t {
+  kNone = 0,
+  kWatchdog = 1,    // nothing valid from the master for safety.link_timeout_ms
+  kEStop = 2,       // the e-stop was engaged
+  kWorkspace = 3,   // the hand was found outside the workspace box
+  kHandSpeed = 4,   // the hand moved faster than safety.max_hand_speed_m_per_s
+  kJointSpeed = 5,  // a joint moved faster than safety.max_joint_speed_rad_per_s
+  kContact = 6,     // the contact force passed safety.contact_stop_N
+};
+
+// The slave's safety state, slave -> master on the control socket, with every heartbeat and at
+// once when the e-stop changes.
+struct SafetyStateMsg {
+  static constexpr MsgType kType = MsgType::kSafetyState;
+  static constexpr size_t kSize = 16;
+  bool estop_engaged = false;
+  SafetyStop last_stop = SafetyStop::kNone;
+  uint32_t last_estop_id = 0;  // request id of the newest EStopMsg applied (0: none)
+  uint32_t stops = 0;          // times the arm was held for safety, every reason (wraps)
+  uint32_t refused = 0;        // commands refused for safety (e-stop, workspace, contact; wraps)
+  bool resume_guard = false;   // after a watchdog stop: only a target near the held hand, until
+                               // one is obeyed (the master re-anchors to it)
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.flag(m.estop_engaged);                                              //  0  1
+    io.enumeration(m.last_stop, SafetyStop::kNone, SafetyStop::kContact);  //  1  1
+    io.flag(m.resume_guard);                                               //  2  1
+    io.reserved(1);                                                        //  3  1
+    io.u32(m.last_estop_id);                                               //  4  4
+    io.u32(m.stops);                                                       //  8  4
+    io.u32(m.refused);                                                     // 12  4
+  }
+};
+
+// Stable snake_case name of a safety stop reason, as used in metrics ("none", "watchdog",
+// "estop", "workspace", "hand_speed", "joint_speed", "contact"). Real-time safe.
+const char* safetyStopName(SafetyStop s) noexcept;
+
+// New alternatives are appended, so that the index of each existing one stays.
+using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
+                             VideoFragmentMsg, CameraControlMsg, CameraStateMsg, MotionReportMsg,
+                             ArmStateMsg, EStopMsg, SafetyStateMsg>;
+
+struct Message {
+  Header header;
+  Payload payload;
+};
 
 // Decodes one datagram into `out`. Never reads outside `in`. A decoded VideoFragmentMsg's data
 // points into `in`. Real-time safe.
