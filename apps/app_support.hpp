@@ -38,10 +38,15 @@ struct WindowArgs {
   double screenshot_after_s = 3.0;
   double fps = 60.0;
 
-  // Checks the combination against the run's duration (0: until stopped) and the profile's
-  // haptic device, that there is a display to open the window on, and makes the screenshot's
-  // directory. Throws tele::ConfigError.
-  void check(double duration_s, const std::string& device) const {
+  // Checks the combination against the run's duration (0: until stopped), the profile's haptic
+  // device and whether this build has the window, that there is a display to open the window
+  // on, and makes the screenshot's directory. Throws tele::ConfigError.
+  void check(double duration_s, const std::string& device, bool built_with_gui) const {
+    if (gui && !built_with_gui) {
+      throw ConfigError(
+          "--gui: this build has no operator window (configured with "
+          "-DTELE_BUILD_GUI=OFF)");
+    }
     if (gui && headless) throw ConfigError("--gui and --headless exclude each other");
     if (device == "pointer" && !gui) {
       throw ConfigError("master.device = \"pointer\" is the mouse in the window: add --gui");

@@ -73,7 +73,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (args.duration_s <= 0) throw tele::ConfigError("--duration must be positive for tele-demo");
-    window.check(args.duration_s, p.master.device);
+    window.check(args.duration_s, p.master.device, TELE_WITH_GUI != 0);
     // Both sides run here, so a key directory must hold all four keys.
     if (!p.security.insecure && !p.security.key_dir.empty()) {
       for (const char* side : {"master", "slave"}) {

@@ -13,10 +13,13 @@
 #include "tele/config/cli.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/drivers/pointer_stylus.hpp"
 #include "tele/engine/camera_command.hpp"
 #include "tele/engine/master_engine.hpp"
 #include "tele/engine/sim_setup.hpp"
+#if TELE_WITH_GUI
 #include "tele/gui/operator_window.hpp"
+#endif
 
 namespace {
 
@@ -98,6 +101,7 @@ void printStatus(double t, const tele::MasterStatus& s) {
             << std::endl;
 }
 
+#if TELE_WITH_GUI
 // The window's loop on the main thread until it is closed, the duration has passed or a signal
 // came: the engine's status every half second for the indicators, printed every
 // `status_period_s` (so a printed line's FT percentiles cover the last half second), and the
@@ -142,6 +146,7 @@ bool runWindow(tele::gui::OperatorWindow& w, tele::MasterEngine& engine, tele::S
   }
   return args.screenshot.empty() || w.screenshotWritten();
 }
+#endif
 
 }  // namespace
 
@@ -169,7 +174,7 @@ int main(int argc, char** argv) {
       std::cout << tele::dumpProfile(p);
       return 0;
     }
-    window.check(args.duration_s, p.master.device);
+    window.check(args.duration_s, p.master.device, TELE_WITH_GUI != 0);
     const bool pointer = p.master.device == "pointer";
     tele::configureLogging(p, "master");
     tele::SimMasterDevices dev(p);
@@ -177,6 +182,7 @@ int main(int argc, char** argv) {
     tele::MasterEngine engine(p, pointer ? static_cast<tele::HapticDevice&>(stylus) : dev.op);
     // The simulated operator watches the display, as a person would (operator.wait_for_arm).
     dev.op.watch(&engine.operatorView());
+#if TELE_WITH_GUI
     // The window opens before anything starts, so that a missing display starts nothing.
     std::unique_ptr<tele::gui::OperatorWindow> win;
     if (window.gui) {
@@ -185,6 +191,7 @@ int main(int argc, char** argv) {
           engine, p, pointer ? &stylus : nullptr,
           tele::gui::WindowOptions{1920, 1080, window.fps, "tele master: " + p.profile.name});
     }
+#endif
     engine.start();
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
     // Asked to stop and joined on every way out of this scope.
@@ -195,9 +202,12 @@ int main(int argc, char** argv) {
     }
     using tele::app::fixed;
     bool ok = true;
+#if TELE_WITH_GUI
     if (win) {
       ok = runWindow(*win, engine, stop, args.duration_s, status_period_s, window);
-    } else {
+    } else
+#endif
+    {
       tele::app::runUntilStopped(stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0,
                                  [&](double t) {
                                    if (status_period_s > 0) printStatus(t, engine.status());
@@ -207,7 +217,9 @@ int main(int argc, char** argv) {
     if (reader.joinable()) reader.join();
     engine.stop();
     auto m = engine.metrics();
+#if TELE_WITH_GUI
     if (win) m["window"] = win->metrics();
+#endif
     // The simulated operator's side of the task: how long it waited for the displayed arm.
     if (!pointer) {
       m["operator"] = {{"waited_s", dev.op.waitedS()},
@@ -215,7 +227,7 @@ int main(int argc, char** argv) {
                        {"done", dev.op.done(tele::nowNs())}};
     }
     if (!args.metrics_out.empty()) tele::writeJsonFile(args.metrics_out, m);
-    if (win) {
+    if (m.contains("window")) {
       const auto& wm = m["window"];
       std::cout << "summary: window " << wm["frames"] << " frames, " << fixed(wm["fps_median"], 1)
                 << " fps median, draw p50 " << fixed(wm["draw_ms"]["p50"], 2) << " ms, "

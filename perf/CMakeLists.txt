@@ -2,6 +2,9 @@
 # figures measured so far.
 find_package(benchmark REQUIRED)
 find_package(CLI11 REQUIRED)
+find_package(Boost 1.74 REQUIRED)  # spsc_bench's baseline, boost::lockfree::spsc_queue
+# bench_version.hpp (--version and the build in every report) for the Google Benchmark ones.
+include_directories(${CMAKE_CURRENT_SOURCE_DIR})
 
 # Micro-benchmarks of tele::SpscRing against boost::lockfree::spsc_queue.
 add_executable(spsc_bench threads/spsc_bench.cpp)
@@ -62,11 +65,13 @@ add_executable(decode_bench video/decode_bench.cpp)
 target_link_libraries(decode_bench PRIVATE tele::video tele::drivers ${TELE_TURBOJPEG_LIBRARY}
                                            benchmark::benchmark tele_options)
 
-# The operator window's frame rate beside the force path: gui and headless tele-demo sessions in
-# alternating order, each beside the bare loop; results.csv and summary.md. Needs an X display.
-add_executable(tele-window-bench window_bench.cpp)
-target_link_libraries(tele-window-bench PRIVATE tele_sweep tele_options)
-add_dependencies(tele-window-bench tele-demo tele-master tele-slave tele-link tele-bare-loop)
+if(TELE_BUILD_GUI)
+  # The operator window's frame rate beside the force path: gui and headless tele-demo sessions in
+  # alternating order, each beside the bare loop; results.csv and summary.md. Needs an X display.
+  add_executable(tele-window-bench window_bench.cpp)
+  target_link_libraries(tele-window-bench PRIVATE tele_sweep tele_options)
+  add_dependencies(tele-window-bench tele-demo tele-master tele-slave tele-link tele-bare-loop)
+endif()
 
 # Soak (issue 6): one long tele-demo session (10 minutes at 1280x720, 30 fps) beside the bare
 # loop, each process's resident memory sampled every second; results.csv, summary.md, rss.csv.

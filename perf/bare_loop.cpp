@@ -21,6 +21,7 @@
 #include "tele/core/error.hpp"
 #include "tele/core/histogram.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/core/version.hpp"
 #include "tele/threads/periodic_thread.hpp"
 #include "tele/threads/realtime.hpp"
 
@@ -111,6 +112,7 @@ int main(int argc, char** argv) {
   app.add_flag("--enforce", opt.enforce, "Fail instead of running on when a request is refused");
   app.add_flag("--mlock", opt.mlock, "Lock the process memory first (mlockall)");
   app.add_option("--json", opt.json_path, "Also write the results as JSON to this file");
+  app.set_version_flag("--version", tele::versionLine("tele-bare-loop"));
   CLI11_PARSE(app, argc, argv);
 
   try {

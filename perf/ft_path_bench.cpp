@@ -19,6 +19,7 @@
 #include "tele/config/profile.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/core/version.hpp"
 
 namespace fs = std::filesystem;
 
@@ -48,6 +49,7 @@ int main(int argc, char** argv) {
   app.add_option("--repeats", repeats, "Sessions to run")->check(CLI::Range(1, 100));
   app.add_option("--duration", duration_s, "Seconds per session")->check(CLI::Range(2.0, 3600.0));
   app.add_option("--out", out, "Directory for the runs and results.csv")->capture_default_str();
+  app.set_version_flag("--version", tele::versionLine("tele-ft-bench"));
   CLI11_PARSE(app, argc, argv);
 
   try {

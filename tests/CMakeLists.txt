@@ -118,31 +118,33 @@ if(TELE_BUILD_PERF)
   add_dependencies(test_calibrate_integration tele-calibrate)
 endif()
 
-# GUI tests need an X display: each runs under xvfb-run (its own Xvfb, Mesa's llvmpipe).
-# -noreset: GLFW's connection closing must not make the server reset under the next window.
-find_package(X11 REQUIRED)
-find_program(TELE_XVFB_RUN xvfb-run REQUIRED)
-function(tele_add_gui_test name)
-  cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
-  add_executable(${name} ${T_SOURCES} $<TARGET_OBJECTS:tele_doctest_main>)
-  target_link_libraries(${name} PRIVATE ${T_LIBS} doctest::doctest tele_options)
-  target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
-  add_test(NAME ${name} COMMAND ${TELE_XVFB_RUN} -a -s "-screen 0 1920x1080x24 -noreset"
-                                $<TARGET_FILE:${name}>)
-  # Under AddressSanitizer, Mesa's llvmpipe is not clean: LLVM 15's MCJIT frees with free() what
-  # it allocated with new, and the driver, unloaded at exit, leaves allocations LeakSanitizer can
-  # no longer attribute. Those two checks are off for the GUI tests only.
-  set_tests_properties(${name} PROPERTIES LABELS gui ENVIRONMENT
-    "LIBGL_ALWAYS_SOFTWARE=1;ASAN_OPTIONS=detect_leaks=0:alloc_dealloc_mismatch=0")
-endfunction()
-tele_add_gui_test(test_gui_scene SOURCES gui/test_scene_renderer.cpp
-  LIBS tele::gui_scene glfw tele_counting_new)
-tele_add_gui_test(test_gui_window
-  SOURCES gui/test_operator_window.cpp gui/x_input.cpp
-  LIBS tele::gui tele::engine X11::X11 X11::Xtst PkgConfig::STB)
-set_tests_properties(test_gui_window PROPERTIES TIMEOUT 300)
-tele_add_gui_test(test_gui_demo SOURCES gui/test_gui_demo.cpp LIBS tele::net tele::core)
-target_link_libraries(test_gui_demo PRIVATE PkgConfig::STB)
-target_compile_definitions(test_gui_demo PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
-add_dependencies(test_gui_demo tele-demo tele-master tele-slave tele-link)
-set_tests_properties(test_gui_demo PROPERTIES TIMEOUT 300 LABELS "gui;integration")
+if(TELE_BUILD_GUI)
+  # GUI tests need an X display: each runs under xvfb-run (its own Xvfb, Mesa's llvmpipe).
+  # -noreset: GLFW's connection closing must not make the server reset under the next window.
+  find_package(X11 REQUIRED)
+  find_program(TELE_XVFB_RUN xvfb-run REQUIRED)
+  function(tele_add_gui_test name)
+    cmake_parse_arguments(T "" "" "SOURCES;LIBS" ${ARGN})
+    add_executable(${name} ${T_SOURCES} $<TARGET_OBJECTS:tele_doctest_main>)
+    target_link_libraries(${name} PRIVATE ${T_LIBS} doctest::doctest tele_options)
+    target_include_directories(${name} PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/support)
+    add_test(NAME ${name} COMMAND ${TELE_XVFB_RUN} -a -s "-screen 0 1920x1080x24 -noreset"
+                                  $<TARGET_FILE:${name}>)
+    # Under AddressSanitizer, Mesa's llvmpipe is not clean: LLVM 15's MCJIT frees with free() what
+    # it allocated with new, and the driver, unloaded at exit, leaves allocations LeakSanitizer can
+    # no longer attribute. Those two checks are off for the GUI tests only.
+    set_tests_properties(${name} PROPERTIES LABELS gui ENVIRONMENT
+      "LIBGL_ALWAYS_SOFTWARE=1;ASAN_OPTIONS=detect_leaks=0:alloc_dealloc_mismatch=0")
+  endfunction()
+  tele_add_gui_test(test_gui_scene SOURCES gui/test_scene_renderer.cpp
+    LIBS tele::gui_scene glfw tele_counting_new)
+  tele_add_gui_test(test_gui_window
+    SOURCES gui/test_operator_window.cpp gui/x_input.cpp
+    LIBS tele::gui tele::engine X11::X11 X11::Xtst PkgConfig::STB)
+  set_tests_properties(test_gui_window PROPERTIES TIMEOUT 300)
+  tele_add_gui_test(test_gui_demo SOURCES gui/test_gui_demo.cpp LIBS tele::net tele::core)
+  target_link_libraries(test_gui_demo PRIVATE PkgConfig::STB)
+  target_compile_definitions(test_gui_demo PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
+  add_dependencies(test_gui_demo tele-demo tele-master tele-slave tele-link)
+  set_tests_properties(test_gui_demo PROPERTIES TIMEOUT 300 LABELS "gui;integration")
+endif()

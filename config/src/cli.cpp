@@ -3,9 +3,11 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <filesystem>
 #include <iostream>
 
 #include "tele/core/error.hpp"
+#include "tele/core/version.hpp"
 
 namespace tele {
 
@@ -30,8 +32,13 @@ void addCommonOptions(CLI::App& app, CommonArgs& args) {
 int runMain(int argc, char** argv, CLI::App& app, const std::function<int()>& body) {
   // Logs go to stderr; stdout carries status lines and summaries.
   if (!spdlog::get("tele")) spdlog::set_default_logger(spdlog::stderr_color_mt("tele"));
+  app.set_version_flag(
+      "--version",
+      versionLine(argc > 0 ? std::filesystem::path(argv[0]).filename().string() : app.get_name()));
   try {
     app.parse(argc, argv);
+  } catch (const CLI::CallForVersion& e) {
+    return app.exit(e);
   } catch (const CLI::CallForHelp& e) {
     return app.exit(e);
   } catch (const CLI::CallForAllHelp& e) {

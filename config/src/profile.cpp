@@ -6,6 +6,7 @@
 #include <fstream>
 #include <functional>
 #include <map>
+#include <nlohmann/json.hpp>
 #include <sstream>
 #include <variant>
 
@@ -802,6 +803,14 @@ std::vector<int> effectiveCpus(const Profile& p, const std::string& side) {
     }
   }
   return rest;
+}
+
+nlohmann::json profileJson(const Profile& p) {
+  const std::string text = dumpProfile(p);
+  const toml::table table = toml::parse(text, std::string_view{"resolved profile"});
+  std::ostringstream json;
+  json << toml::json_formatter{table};
+  return nlohmann::json::parse(json.str());
 }
 
 std::string dumpProfile(const Profile& p) {

@@ -13,6 +13,7 @@
 #include "tele/core/histogram.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/core/teleop_mapping.hpp"
+#include "tele/core/version.hpp"
 #include "tele/engine/command_gate.hpp"
 #include "tele/engine/phase_aligner.hpp"
 #include "tele/engine/sim_setup.hpp"
@@ -781,8 +782,10 @@ nlohmann::json MasterEngine::metrics() const {
     f[i] = m.force_N[static_cast<size_t>(i)].load(std::memory_order_relaxed);
   nlohmann::json j = {
       {"side", "master"},
+      {"version", {{"tele", versionString()}, {"git", gitRevision()}}},
       {"profile", m.p.profile.name},
       {"profile_source", m.p.profile.source},
+      {"profile_resolved", profileJson(m.p)},
       {"duration_s", m.t_start_ns ? nsToS(end - m.t_start_ns) : 0.0},
       {"ft_delay_ms", histogramJson(m.ft_delay_ns.snapshot(), 1e6)},
       {"ft_samples_received", m.ft_accepted.load()},

@@ -11,6 +11,7 @@
 #include "tele/core/error.hpp"
 #include "tele/core/histogram.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/core/version.hpp"
 #include "tele/drivers/motion_planner.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/threads/mailbox.hpp"
@@ -854,8 +855,10 @@ nlohmann::json SlaveEngine::metrics() const {
   const int64_t end = s.started ? nowNs() : s.t_stop_ns;
   nlohmann::json j = {
       {"side", "slave"},
+      {"version", {{"tele", versionString()}, {"git", gitRevision()}}},
       {"profile", s.p.profile.name},
       {"profile_source", s.p.profile.source},
+      {"profile_resolved", profileJson(s.p)},
       {"duration_s", s.t_start_ns ? nsToS(end - s.t_start_ns) : 0.0},
       {"commands_received", s.commands_received.load()},
       {"auth_rejected", s.security.authRejected()},

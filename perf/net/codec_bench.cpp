@@ -4,6 +4,7 @@
 
 #include <array>
 
+#include "bench_version.hpp"
 #include "tele/net/wire.hpp"
 
 namespace {
@@ -77,4 +78,6 @@ BENCHMARK(BM_RejectForeign);
 
 }  // namespace
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  return tele::perf::benchmarkMain(argc, argv, "codec_bench");
+}

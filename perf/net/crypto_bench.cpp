@@ -17,6 +17,7 @@
 #include <vector>
 
 #include "tele/core/clock.hpp"
+#include "tele/core/version.hpp"
 #include "tele/net/secure_session.hpp"
 #include "tele/net/wire.hpp"
 
@@ -74,6 +75,7 @@ int main(int argc, char** argv) {
       ->check(CLI::Range(1.0, 16384.0));
   app.add_option("--frames", frames, "Video frames timed per path")->check(CLI::Range(10, 100000));
   app.add_option("--out", out, "Directory for results.csv (optional)");
+  app.set_version_flag("--version", tele::versionLine("tele-crypto-bench"));
   CLI11_PARSE(app, argc, argv);
 
   Sessions ss;

@@ -17,6 +17,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench_version.hpp"
 #include "tele/threads/spsc_ring.hpp"
 
 namespace {
@@ -230,4 +231,6 @@ BENCHMARK_TEMPLATE(pingPong, TeleRing)->UseRealTime();
 BENCHMARK_TEMPLATE(pingPong, BoostRuntime)->UseRealTime();
 BENCHMARK_TEMPLATE(pingPong, BoostFixed)->UseRealTime();
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  return tele::perf::benchmarkMain(argc, argv, "spsc_bench");
+}

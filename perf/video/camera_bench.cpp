@@ -11,6 +11,7 @@
 #include <string>
 #include <vector>
 
+#include "bench_version.hpp"
 #include "tele/drivers/sim_arm.hpp"
 #include "tele/drivers/sim_camera.hpp"
 #include "tele/drivers/work_cell.hpp"
@@ -141,6 +142,7 @@ bool saveFrame(const std::string& path) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (tele::perf::versionRequested(argc, argv, "camera_bench")) return 0;
   benchmark::Initialize(&argc, argv);
   const std::string save_flag = "--save_frame=";
   if (argc == 2 && std::string(argv[1]).rfind(save_flag, 0) == 0) {

@@ -20,6 +20,7 @@
 #include <utility>
 #include <vector>
 
+#include "bench_version.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/drivers/sim_arm.hpp"
 #include "tele/drivers/sim_camera.hpp"
@@ -285,6 +286,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (tele::perf::versionRequested(argc, argv, "decode_bench")) return 0;
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
   RatioReporter reporter;

@@ -20,6 +20,7 @@
 #include "run_command.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/metrics_json.hpp"
+#include "tele/core/version.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "test_process.hpp"
 #include "wait_for.hpp"
@@ -239,6 +240,31 @@ TEST_CASE("bad configuration and command-line values stop start-up with one clea
       CHECK(std::count(r.output.begin(), r.output.end(), '\n') == 1);
       CHECK(r.output.find("ready") == std::string::npos);
     }
+  }
+}
+
+TEST_CASE("every executable says what it is; result files say what produced them") {
+  for (const char* exe : {"tele-master", "tele-slave", "tele-link", "tele-demo", "tele-keygen"}) {
+    const RunResult r = run(kBin + "/" + exe + " --version");
+    INFO(exe << " -> " << r.output);
+    CHECK(r.code == 0);
+    CHECK(r.output.rfind(std::string(exe) + " " + tele::versionString() + " (git " +
+                             tele::gitRevision() + ")\n",
+                         0) == 0);
+  }
+  // The resolved profile, overrides applied, and the build beside the figures.
+  const std::string dir = (fs::temp_directory_path() / "tele_it_provenance").string();
+  fs::remove_all(dir);
+  const RunResult r = run(demoCommand(dir, 7.5, freePort(), freePort(), 2.0));
+  INFO(r.output);
+  REQUIRE(r.code == 0);
+  for (const char* side : {"master", "slave"}) {
+    CAPTURE(side);
+    const auto j = tele::readJsonFile(dir + "/" + side + ".json");
+    CHECK(j["version"]["tele"] == tele::versionString());
+    CHECK(j["version"]["git"] == tele::gitRevision());
+    CHECK(j["profile_resolved"]["link"]["delay_ms"].get<double>() == 7.5);
+    CHECK(j["profile_resolved"]["threading"]["mode"].is_string());
   }
 }
 

@@ -39,7 +39,7 @@ struct CommonArgs {
 void addCommonOptions(CLI::App& app, CommonArgs& args);
 
 // Parses the command line and runs `body`; a tele::Error or a CLI error becomes one line on
-// stderr and a non-zero exit code.
+// stderr and a non-zero exit code. Adds --version (tele's version and git revision, exit 0).
 int runMain(int argc, char** argv, CLI::App& app, const std::function<int()>& body);
 
 // Sets spdlog's level and pattern from the profile (prefixing lines with `who`).

@@ -13,6 +13,7 @@
 #pragma once
 
 #include <array>
+#include <nlohmann/json_fwd.hpp>
 #include <optional>
 #include <string>
 #include <vector>
@@ -271,5 +272,7 @@ std::optional<std::string> builtinProfileText(const std::string& name);
 
 // Every key of the schema with its current value, as TOML (sections and keys sorted).
 std::string dumpProfile(const Profile& p);
+// The same, as JSON ({"section": {"key": value}}), for result files.
+nlohmann::json profileJson(const Profile& p);
 
 }  // namespace tele
