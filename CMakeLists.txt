@@ -3,7 +3,9 @@ project(tele VERSION 0.1.0 LANGUAGES CXX)
 
 # tele: a real-time haptic tele-manipulation engine.
 # Each top-level folder is one library target with a tele:: alias; data flows
-# core -> {threads, net, drivers} -> config -> engine -> gui -> apps.
+# core -> {threads, net, drivers, arm, video} -> config -> {sim, engine} -> gui -> apps, and on
+# to the tools (docs/architecture.md). process (child processes) needs only core; apps, tools,
+# benchmarks and tests run programs through it.
 
 set(CMAKE_CXX_STANDARD 20)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -20,8 +22,11 @@ endif()
 
 option(TELE_WERROR "Treat warnings as errors" OFF)
 option(TELE_BUILD_TESTS "Build the test suite" ${TELE_TOP_LEVEL})
-option(TELE_BUILD_PERF "Build benchmarks and perf tools" ${TELE_TOP_LEVEL})
+option(TELE_BUILD_TOOLS "Build the user-facing tools (tools/: tele-sweep, tele-calibrate, ...)"
+       ${TELE_TOP_LEVEL})
+option(TELE_BUILD_PERF "Build the benchmarks (perf/)" ${TELE_TOP_LEVEL})
 option(TELE_BUILD_GUI "Build the operator window (gui/: GLFW, Dear ImGui, libepoxy)" ON)
+option(TELE_INSTALL "Install rules and the package config (cmake --install)" ${TELE_TOP_LEVEL})
 set(TELE_SANITIZE "" CACHE STRING "Sanitizers: empty, 'address,undefined' or 'thread'")
 # libFuzzer targets (tests/fuzz, docs/fuzzing.md; scripts/fuzz.sh): clang only; the whole build
 # gets ASan+UBSan and libFuzzer's coverage instrumentation, the libraries included.
@@ -36,6 +41,7 @@ if(TELE_FUZZ)
   set(TELE_SANITIZE "address,undefined")
 endif()
 
+include(GNUInstallDirs)
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
 find_package(spdlog REQUIRED)
@@ -71,16 +77,25 @@ target_compile_definitions(tele_asio INTERFACE ASIO_STANDALONE ASIO_NO_DEPRECATE
 target_link_libraries(tele_asio INTERFACE Threads::Threads)
 
 add_subdirectory(core)
+add_subdirectory(process)
 add_subdirectory(threads)
 add_subdirectory(net)
 add_subdirectory(drivers)
+add_subdirectory(arm)
 add_subdirectory(video)
 add_subdirectory(config)
+add_subdirectory(sim)
 add_subdirectory(engine)
 if(TELE_BUILD_GUI)
   add_subdirectory(gui)
 endif()
 add_subdirectory(apps)
+if(TELE_BUILD_TOOLS)
+  add_subdirectory(tools)
+endif()
+if(TELE_INSTALL)
+  include(cmake/tele_install.cmake)
+endif()
 
 if(TELE_BUILD_TESTS)
   enable_testing()

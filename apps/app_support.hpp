@@ -9,6 +9,7 @@
 #include <string>
 #include <vector>
 
+#include "tele/config/modes.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
 #include "tele/threads/signals.hpp"
@@ -41,14 +42,14 @@ struct WindowArgs {
   // Checks the combination against the run's duration (0: until stopped), the profile's haptic
   // device and whether this build has the window, that there is a display to open the window
   // on, and makes the screenshot's directory. Throws tele::ConfigError.
-  void check(double duration_s, const std::string& device, bool built_with_gui) const {
+  void check(double duration_s, MasterDevice device, bool built_with_gui) const {
     if (gui && !built_with_gui) {
       throw ConfigError(
           "--gui: this build has no operator window (configured with "
           "-DTELE_BUILD_GUI=OFF)");
     }
     if (gui && headless) throw ConfigError("--gui and --headless exclude each other");
-    if (device == "pointer" && !gui) {
+    if (device == MasterDevice::kPointer && !gui) {
       throw ConfigError("master.device = \"pointer\" is the mouse in the window: add --gui");
     }
     if (!screenshot.empty() && !gui) throw ConfigError("--screenshot needs the window (--gui)");

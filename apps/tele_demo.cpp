@@ -2,6 +2,7 @@
 // processes on loopback with one profile, shows the master's live status, stops them cleanly
 // after --duration seconds (or when the operator window, --gui, is closed) and prints a summary
 // from their metrics files.
+#include <signal.h>
 #include <unistd.h>
 
 #include <filesystem>
@@ -10,14 +11,13 @@
 #include <memory>
 
 #include "app_support.hpp"
-#include "child_process.hpp"
 #include "tele/config/cli.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/net/secure_session.hpp"
+#include "tele/process/process.hpp"
 
 namespace fs = std::filesystem;
-using tele::app::ChildProcess;
 using tele::app::fixed;
 
 namespace {
@@ -33,19 +33,30 @@ std::string tail(const std::string& path, size_t lines) {
   return out;
 }
 
+// One side as a child: stdout piped back to tele-demo line by line (the ready and status lines),
+// stderr appended to its log, stdin tele-demo's own. A process group of its own, so that a Ctrl-C
+// in the terminal reaches only tele-demo, which then stops the sides in order.
+std::unique_ptr<tele::Process> startSide(std::vector<std::string> argv, const std::string& log) {
+  tele::SpawnOptions o;
+  o.out = tele::Output::pipe();
+  o.err = tele::Output::file(log, /*append=*/true);
+  o.null_stdin = false;
+  o.own_process_group = true;
+  return std::make_unique<tele::Process>(std::move(argv), o);
+}
+
 // Waits for the child's "ready" line; throws with its log when it exits or times out.
-void waitReady(ChildProcess& c, const std::string& log, std::ofstream& out_log) {
+void waitReady(tele::Process& c, const std::string& log, std::ofstream& out_log) {
   const int64_t deadline = tele::nowNs() + tele::sToNs(15.0);
   while (tele::nowNs() < deadline) {
-    c.waitReadable(0.05);
+    c.waitOutput(0.05);
     for (const auto& line : c.readLines()) {
       out_log << line << "\n";
       if (line.find(": ready") != std::string::npos) return;
     }
-    int code = 0;
-    if (c.exited(code)) {
-      throw tele::Error(c.name() + " exited with code " + std::to_string(code) +
-                        " during start-up; its log " + log + " ends:\n" + tail(log, 5));
+    if (!c.running()) {
+      throw tele::Error(c.name() + " " + c.status()->describe() + " during start-up; its log " +
+                        log + " ends:\n" + tail(log, 5));
     }
   }
   throw tele::Error(c.name() + " did not become ready within 15 s; see " + log);
@@ -123,19 +134,16 @@ int main(int argc, char** argv) {
               << (p.security.insecure ? "OFF (--insecure)" : "on") << keys_note << std::endl;
 
     // Start slave, link and master in that order, each once the previous is ready.
-    auto slave = std::make_unique<ChildProcess>("tele-slave", argvFor("tele-slave", "slave", {}),
-                                                logOf("slave"));
+    auto slave = startSide(argvFor("tele-slave", "slave", {}), logOf("slave"));
     waitReady(*slave, logOf("slave"), slave_out);
-    std::unique_ptr<ChildProcess> link;
+    std::unique_ptr<tele::Process> link;
     if (p.link.enabled) {
-      link = std::make_unique<ChildProcess>("tele-link", argvFor("tele-link", "link", {}),
-                                            logOf("link"));
+      link = startSide(argvFor("tele-link", "link", {}), logOf("link"));
       waitReady(*link, logOf("link"), link_out);
     }
     std::vector<std::string> master_extra = {"--status", "1"};
     for (const auto& a : window.argv()) master_extra.push_back(a);
-    auto master = std::make_unique<ChildProcess>(
-        "tele-master", argvFor("tele-master", "master", master_extra), logOf("master"));
+    auto master = startSide(argvFor("tele-master", "master", master_extra), logOf("master"));
     waitReady(*master, logOf("master"), master_out);
 
     // Live status from the master; any side that dies ends the demo.
@@ -159,17 +167,16 @@ int main(int argc, char** argv) {
     };
     const int64_t t_end = tele::nowNs() + tele::sToNs(args.duration_s);
     while (tele::nowNs() < t_end && !stop.wait(0.0)) {
-      master->waitReadable(std::min(0.2, tele::nsToS(t_end - tele::nowNs())));
+      master->waitOutput(std::min(0.2, tele::nsToS(t_end - tele::nowNs())));
       relay();
-      int code = 0;
       bool closed = false;
       for (auto* c : {slave.get(), link.get(), master.get()}) {
-        if (!c || !c->exited(code)) continue;
+        if (!c || c->running()) continue;
         // The operator closing the window ends the session like the end of --duration.
-        if (c == master.get() && window.gui && code == 0) {
+        if (c == master.get() && window.gui && c->status()->ok()) {
           closed = true;
         } else {
-          failed = c->name() + " exited early with code " + std::to_string(code);
+          failed = c->name() + " " + c->status()->describe() + " before the end of the session";
         }
       }
       if (!failed.empty() || closed) break;
@@ -180,11 +187,11 @@ int main(int argc, char** argv) {
     int worst = 0;
     for (auto* c : {master.get(), link.get(), slave.get()}) {
       if (!c) continue;
-      const int code = c->terminate(10.0);
+      const tele::ExitStatus st = c->stop(SIGTERM, 10.0);
       relay();
-      if (code != 0) {
+      if (!st.ok()) {
         worst = 1;
-        std::cerr << "tele-demo: " << c->name() << " ended with code " << code << "\n";
+        std::cerr << "tele-demo: " << c->name() << " " << st.describe() << "\n";
       }
     }
     if (!failed.empty()) throw tele::Error(failed + "; see the logs in " + dir);

@@ -16,7 +16,7 @@
 #include "tele/drivers/pointer_stylus.hpp"
 #include "tele/engine/camera_command.hpp"
 #include "tele/engine/master_engine.hpp"
-#include "tele/engine/sim_setup.hpp"
+#include "tele/sim/sim_setup.hpp"
 #if TELE_WITH_GUI
 #include "tele/gui/operator_window.hpp"
 #endif
@@ -83,14 +83,15 @@ void printStatus(double t, const tele::MasterStatus& s) {
             << " ms p99 " << fixed(s.ft_delay_ms_p99, 2) << " ms (" << s.ft_samples
             << " samples) | force " << fixed(s.force_N, 2) << " N | RTT "
             << (s.clock_synced ? fixed(s.rtt_ms, 2) + " ms" : std::string("-")) << " | link "
-            << s.link_state << " | lost " << s.ft_lost << " | " << s.threading << " | video "
-            << s.frames_decoded << " frames, latency " << fixed(s.video_latency_ms_p50, 1) << " ms"
+            << tele::enumName(s.link_state) << " | lost " << s.ft_lost << " | "
+            << tele::enumName(s.threading) << " | video " << s.frames_decoded << " frames, latency "
+            << fixed(s.video_latency_ms_p50, 1) << " ms"
             << (s.camera_valid ? " | camera pan " + fixed(s.camera.pan_rad * 57.29578, 1) +
                                      " tilt " + fixed(s.camera.tilt_rad * 57.29578, 1) + " fov " +
                                      fixed(s.camera.hfov_rad * 57.29578, 1) +
                                      (s.camera.follow_hand ? " follow" : "")
                                : std::string())
-            << " | sync " << s.sync.mode << (s.sync.busy ? " BUSY" : "") << ", "
+            << " | sync " << tele::enumName(s.sync.mode) << (s.sync.busy ? " BUSY" : "") << ", "
             << s.sync.motions_completed << " motions, discrepancy p95 "
             << fixed(s.sync.discrepancy_mm_p95, 1) << " mm, refused " << s.commands_refused
             << ", Fro(L) = " << fixed(s.sync.model.a_s_per_mm, 6) << " L + "
@@ -175,7 +176,7 @@ int main(int argc, char** argv) {
       return 0;
     }
     window.check(args.duration_s, p.master.device, TELE_WITH_GUI != 0);
-    const bool pointer = p.master.device == "pointer";
+    const bool pointer = p.master.device == tele::MasterDevice::kPointer;
     tele::configureLogging(p, "master");
     tele::SimMasterDevices dev(p);
     tele::PointerStylus stylus(tele::PointerStylusParams{0.12, p.master.max_force_N});

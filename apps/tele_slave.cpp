@@ -5,8 +5,8 @@
 #include "app_support.hpp"
 #include "tele/config/cli.hpp"
 #include "tele/core/metrics_json.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
+#include "tele/sim/sim_setup.hpp"
 
 int main(int argc, char** argv) {
   tele::StopSignals stop;
@@ -33,10 +33,11 @@ int main(int argc, char** argv) {
         stop, args.duration_s, status_period_s > 0 ? status_period_s : 1.0, [&](double t) {
           if (status_period_s <= 0) return;
           const tele::SlaveStatus s = engine.status();
-          std::cout << "status: t=" << tele::app::fixed(t, 1) << "s link " << s.link_state
-                    << " commands " << s.commands_received << " ft sent " << s.ft_samples_sent
-                    << " force " << tele::app::fixed(s.force_N, 2) << " N"
-                    << (s.moving ? " moving" : "") << std::endl;
+          std::cout << "status: t=" << tele::app::fixed(t, 1) << "s link "
+                    << tele::enumName(s.link_state) << " commands " << s.commands_received
+                    << " ft sent " << s.ft_samples_sent << " force "
+                    << tele::app::fixed(s.force_N, 2) << " N" << (s.moving ? " moving" : "")
+                    << std::endl;
         });
     engine.stop();
     const auto m = engine.metrics();

@@ -14,5 +14,6 @@ add_custom_target(tele_version_info
   BYPRODUCTS ${CMAKE_CURRENT_BINARY_DIR}/version_info.cpp
   COMMENT "tele version and git revision")
 add_dependencies(tele_core tele_version_info)
-target_include_directories(tele_core PUBLIC include)
-target_link_libraries(tele_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE tele_options)
+target_include_directories(tele_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(tele_core PUBLIC Eigen3::Eigen nlohmann_json::nlohmann_json PRIVATE $<BUILD_INTERFACE:tele_options>)

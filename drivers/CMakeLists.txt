@@ -1,13 +1,11 @@
+# The device contract: the interfaces the engines drive (HapticDevice, RobotArm,
+# ForceTorqueSensor, Camera, OperatorView), and the adapters and real devices behind them
+# (MirroredArm publishes an arm's state to other threads; PointerStylus is the window's mouse).
+# The simulators are in sim/, the arm model in arm/.
 add_library(tele_drivers STATIC
-  src/kinematics.cpp
-  src/work_cell.cpp
-  src/motion_planner.cpp
-  src/sim_arm.cpp
-  src/sim_fts.cpp
-  src/scripted_operator.cpp
   src/pointer_stylus.cpp
-  src/sim_camera.cpp
   src/arm_mirror.cpp)
 add_library(tele::drivers ALIAS tele_drivers)
-target_include_directories(tele_drivers PUBLIC include)
-target_link_libraries(tele_drivers PUBLIC tele::core tele::threads PRIVATE tele_options)
+target_include_directories(tele_drivers PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
+target_link_libraries(tele_drivers PUBLIC tele::core tele::threads PRIVATE $<BUILD_INTERFACE:tele_options>)

@@ -14,9 +14,9 @@
 
 #include "tele/config/profile.hpp"
 #include "tele/engine/master_engine.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
 #include "tele/net/secure_session.hpp"
+#include "tele/sim/sim_setup.hpp"
 
 namespace {
 
@@ -33,8 +33,9 @@ class CircleStylus final : public tele::HapticDevice {
                                      -0.02 * std::min(t / 2.0, 1.0));
     return s;
   }
-  void writeForce(const tele::Vec3& f_device_N, int64_t) noexcept override {
+  tele::DeviceStatus writeForce(const tele::Vec3& f_device_N, int64_t) noexcept override {
     last_force_N_.store(f_device_N.norm(), std::memory_order_relaxed);
+    return tele::DeviceStatus::kOk;
   }
   [[nodiscard]] double maxForceN() const noexcept override { return 3.3; }
   [[nodiscard]] double lastForceN() const noexcept { return last_force_N_.load(); }
@@ -77,8 +78,8 @@ int main() {
     for (int i = 0; i < 6; ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
       const tele::MasterStatus s = master.status();
-      std::cout << "link " << s.link_state << ", FT delay p50 " << s.ft_delay_ms_p50 << " ms, "
-                << s.ft_samples << " samples, force " << stylus.lastForceN() << " N\n";
+      std::cout << "link " << tele::enumName(s.link_state) << ", FT delay p50 " << s.ft_delay_ms_p50
+                << " ms, " << s.ft_samples << " samples, force " << stylus.lastForceN() << " N\n";
     }
     master.stop();
     slave.stop();

@@ -10,7 +10,7 @@ add_library(tele_gui_scene STATIC
   src/scene_renderer.cpp)
 add_library(tele::gui_scene ALIAS tele_gui_scene)
 target_include_directories(tele_gui_scene PUBLIC include)
-target_link_libraries(tele_gui_scene PUBLIC tele::drivers tele::core PkgConfig::EPOXY
+target_link_libraries(tele_gui_scene PUBLIC tele::arm tele::drivers tele::core PkgConfig::EPOXY
                       PRIVATE tele_options)
 
 # The window itself: panels, input, the camera texture, screenshots.

@@ -7,19 +7,19 @@
 // lost, and the haptic thread's wake latency p99 against the bare loop's.
 //
 //   tele-ft-bench --repeats 5 --duration 20 --set link.jitter_ms=0 --out out/ft-bench
+#include <signal.h>
 #include <CLI/CLI.hpp>
 
 #include <algorithm>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
-#include <thread>
 
 #include "tele/config/profile.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/core/version.hpp"
+#include "tele/process/process.hpp"
 
 namespace fs = std::filesystem;
 
@@ -31,8 +31,16 @@ double median(std::vector<double> v) {
   return n == 0 ? 0.0 : (n % 2 ? v[n / 2] : (v[n / 2 - 1] + v[n / 2]) / 2);
 }
 
-std::string quoteArg(const std::string& s) {
-  return "'" + s + "'";
+// A session that takes this much longer than --duration is hung; tele-demo's own start-up and
+// stop timeouts add up to less.
+constexpr double kRunTimeout_s = 120.0;
+
+// Waits for `p` up to `timeout_s`, stopping it past that; "" when it exited with code 0, else
+// what went wrong.
+std::string waitFor(tele::Process& p, double timeout_s) {
+  if (const auto st = p.wait(timeout_s)) return st->ok() ? "" : p.name() + " " + st->describe();
+  p.stop(SIGTERM, 20.0);
+  return p.name() + " did not finish within " + std::to_string(timeout_s) + " s";
 }
 
 }  // namespace
@@ -66,22 +74,32 @@ int main(int argc, char** argv) {
     for (int r = 0; r < repeats; ++r) {
       const fs::path dir = fs::path(out) / ("run" + std::to_string(r));
       fs::create_directories(dir);
-      std::string demo = quoteArg((apps / "tele-demo").string()) + " --profile " +
-                         quoteArg(profile) + " --duration " + std::to_string(duration_s) +
-                         " --metrics-dir " + quoteArg(dir.string());
-      for (const auto& s : sets) demo += " --set " + quoteArg(s);
-      const std::string bare = quoteArg((bin / "tele-bare-loop").string()) + " --duration " +
-                               std::to_string(duration_s + 1.0) + " --priority " +
-                               std::to_string(p.threading.haptic_priority) + " --json " +
-                               quoteArg((dir / "bare.json").string());
-      // Both at once: the baseline sees the same machine load as the haptic thread.
-      int demo_rc = 0;
-      int bare_rc = 0;
-      std::thread t([&] { bare_rc = std::system((bare + " > /dev/null").c_str()); });
-      demo_rc = std::system((demo + " > " + quoteArg((dir / "demo.out").string())).c_str());
-      t.join();
-      if (demo_rc != 0 || bare_rc != 0)
-        throw tele::Error("run " + std::to_string(r) + " failed; see " + dir.string());
+      std::vector<std::string> demo = {
+          (apps / "tele-demo").string(), "--profile",     profile,     "--duration",
+          std::to_string(duration_s),    "--metrics-dir", dir.string()};
+      for (const auto& s : sets) demo.insert(demo.end(), {"--set", s});
+      const std::vector<std::string> bare = {(bin / "tele-bare-loop").string(),
+                                             "--duration",
+                                             std::to_string(duration_s + 1.0),
+                                             "--priority",
+                                             std::to_string(p.threading.haptic_priority),
+                                             "--json",
+                                             (dir / "bare.json").string()};
+      // Both at once: the baseline sees the same machine load as the haptic thread. tele-demo's
+      // output goes to demo.out, the bare loop's is not needed; errors reach the terminal.
+      tele::SpawnOptions bare_out;
+      bare_out.out = tele::Output::discard();
+      tele::Process bare_loop(bare, bare_out);
+      tele::SpawnOptions demo_out;
+      demo_out.out = tele::Output::file((dir / "demo.out").string());
+      tele::Process session(demo, demo_out);
+      const std::string demo_failure = waitFor(session, duration_s + kRunTimeout_s);
+      const std::string bare_failure = waitFor(bare_loop, duration_s + kRunTimeout_s);
+      if (!demo_failure.empty() || !bare_failure.empty()) {
+        throw tele::Error("run " + std::to_string(r) + " failed (" +
+                          (demo_failure.empty() ? bare_failure : demo_failure) + "); see " +
+                          dir.string());
+      }
       const auto m = tele::readJsonFile((dir / "master.json").string());
       const auto b = tele::readJsonFile((dir / "bare.json").string());
       const double p50 = m["ft_delay_ms"]["p50"], p99 = m["ft_delay_ms"]["p99"];

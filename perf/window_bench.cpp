@@ -28,19 +28,20 @@
 #include <sstream>
 #include <thread>
 
-#include "demo_runner.hpp"
-#include "sweep_table.hpp"
 #include "tele/config/cli.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/threads/signals.hpp"
+#include "tele/tools/demo_runner.hpp"
+#include "tele/tools/report_text.hpp"
+#include "tele/tools/table.hpp"
 
 namespace fs = std::filesystem;
-namespace sw = tele::sweep;
+namespace tt = tele::tools;
 using nlohmann::json;
-using sw::clockText;
-using sw::fixed;
+using tt::clockText;
+using tt::fixed;
 
 namespace {
 
@@ -136,7 +137,7 @@ std::string procField(const std::string& path, const std::string& key) {
 // StopSignals (one per thread, so neither reads the other's state); a signal taken by one is
 // raised again for the other, so that both children end cleanly on Ctrl-C.
 Outcome runSession(const Bench& b, const Session& s, tele::StopSignals& stop) {
-  sw::DemoSession demo{b.profile, b.sets, b.duration_s, s.dir, b.expect_link, {}};
+  tt::DemoSession demo{b.profile, b.sets, b.duration_s, s.dir, b.expect_link, {}};
   if (s.mode == "gui") demo.args = {"--gui", "--window-fps", std::to_string(b.window_fps)};
   // The bare loop runs a second longer than the session, which takes about that to start; its
   // output goes beside the session's (runDemoSession empties the directory first, so it is
@@ -157,12 +158,12 @@ Outcome runSession(const Bench& b, const Session& s, tele::StopSignals& stop) {
   std::atomic<bool> demo_stopped{false};
   std::atomic<bool> bare_stopped{false};
   std::atomic<int> bare_signal{0};
-  sw::RunExit bare_exit;
+  tt::RunExit bare_exit;
   std::string bare_error;
   std::thread bare_thread([&] {
     tele::StopSignals bare_stop;
     try {
-      bare_exit = sw::runLogged(bare, bare_dir / "bare.log", bare_stop, bare_s + sw::kRunTimeout_s);
+      bare_exit = tt::runLogged(bare, bare_dir / "bare.log", bare_stop, bare_s + tt::kRunTimeout_s);
     } catch (const std::exception& e) {
       bare_error = e.what();
     }
@@ -173,9 +174,9 @@ Outcome runSession(const Bench& b, const Session& s, tele::StopSignals& stop) {
     }
   });
   Outcome o;
-  sw::DemoResult r;
+  tt::DemoResult r;
   try {
-    r = sw::runDemoSession(b.demo, demo, stop);
+    r = tt::runDemoSession(b.demo, demo, stop);
   } catch (const std::exception& e) {
     r.failure = e.what();
   }
@@ -198,11 +199,11 @@ Outcome runSession(const Bench& b, const Session& s, tele::StopSignals& stop) {
     o.failure = r.failure + "; log: " + r.log.string();
   } else if (!bare_error.empty()) {
     o.failure = bare_error;
-  } else if (bare_exit.timed_out || bare_exit.code != 0) {
-    o.failure = "tele-bare-loop " +
-                (bare_exit.timed_out ? std::string("did not finish")
-                                     : "exited with code " + std::to_string(bare_exit.code)) +
-                ": " + sw::lastLine(bare_log) + "; log: " + bare_log.string();
+  } else if (bare_exit.timed_out || !bare_exit.status.ok()) {
+    o.failure =
+        "tele-bare-loop " +
+        (bare_exit.timed_out ? std::string("did not finish") : bare_exit.status.describe()) + ": " +
+        tt::lastLine(bare_log) + "; log: " + bare_log.string();
   }
   if (!o.failure.empty()) return o;
   o.master = r.master;
@@ -331,7 +332,7 @@ double aggregate(const std::vector<Row>& rows, const std::string& mode, const Fi
     total += r.v.at(f.column);
   }
   if (v.empty()) return kNaN;
-  return f.sum ? total : sw::median(v);
+  return f.sum ? total : tt::median(v);
 }
 
 const Figure& figureOf(const std::string& column) {
@@ -476,7 +477,7 @@ int main(int argc, char** argv) {
     const tele::Profile p = tele::loadProfile(profile, sets);
     const fs::path bare_loop = fs::read_symlink("/proc/self/exe").parent_path() / "tele-bare-loop";
     if (!fs::exists(bare_loop)) throw tele::Error("cannot find " + bare_loop.string());
-    const Bench b{sw::findDemo(),
+    const Bench b{tt::findDemo(),
                   bare_loop,
                   profile,
                   sets,
@@ -500,26 +501,26 @@ int main(int argc, char** argv) {
                     ", " + fixed(duration_s, 1) + " s per session, " + std::to_string(repeats) +
                     (repeats == 1 ? " repeat" : " repeats");
     const std::string cpu = procField("/proc/cpuinfo", "model name");
-    info.machine = "host " + sw::hostName() + ", " + std::to_string(sw::allowedCpus()) + " CPUs (" +
+    info.machine = "host " + tt::hostName() + ", " + std::to_string(tt::allowedCpus()) + " CPUs (" +
                    (cpu.empty() ? std::string("model unknown") : cpu) + ")";
-    info.load = sw::loadAverage();
-    info.started = sw::isoNow();
+    info.load = tt::loadAverage();
+    info.started = tt::isoNow();
     info.status = "running";
-    info.command = sw::commandLine(argc, argv);
+    info.command = tt::commandLine(argc, argv);
     info.sessions_planned = 2 * repeats;
     std::string sets_text;
     for (const auto& s : sets) sets_text += " --set " + s;
     std::cout << "tele-window-bench: " << info.settings << ";" << sets_text << "\n"
               << "  " << info.sessions_planned << " sessions (headless and gui, alternating), "
-              << "about " << clockText(info.sessions_planned * (duration_s + sw::kRunOverhead_s))
+              << "about " << clockText(info.sessions_planned * (duration_s + tt::kRunOverhead_s))
               << "; results in " << out << std::endl;
 
     const fs::path out_dir(out);
     fs::create_directories(out_dir / "runs");
     std::vector<Row> rows;
     auto writeOutputs = [&] {
-      sw::writeText(out_dir / "results.csv", csvOf(rows));
-      sw::writeText(out_dir / "summary.md", summaryOf(rows, info));
+      tt::writeText(out_dir / "results.csv", csvOf(rows));
+      tt::writeText(out_dir / "summary.md", summaryOf(rows, info));
     };
     writeOutputs();
 
@@ -533,7 +534,7 @@ int main(int argc, char** argv) {
         const Session s{mode, r, out_dir / "runs" / (mode + "_r" + std::to_string(r))};
         const Outcome o = runSession(b, s, stop);
         if (o.interrupted) {
-          info.finished = sw::isoNow();
+          info.finished = tt::isoNow();
           info.status = "interrupted by signal " + std::to_string(o.signal);
           writeOutputs();
           throw tele::Error("interrupted by signal " + std::to_string(o.signal) + " after " +
@@ -542,7 +543,7 @@ int main(int argc, char** argv) {
                             " sessions; partial results in " + out);
         }
         if (!o.failure.empty()) {
-          info.finished = sw::isoNow();
+          info.finished = tt::isoNow();
           info.status = "failed: session " + s.name();
           writeOutputs();
           throw tele::Error("session " + s.name() + " failed: " + o.failure);
@@ -571,7 +572,7 @@ int main(int argc, char** argv) {
                   << " s, ETA " << clockText(eta_s) << std::endl;
       }
     }
-    info.finished = sw::isoNow();
+    info.finished = tt::isoNow();
     info.status = "complete";
     writeOutputs();
     std::cout << "\n"

@@ -16,10 +16,16 @@ function(tele_add_test name)
   endif()
 endfunction()
 
+# Counting global operator new (support/counting_new.hpp), for tests of code that must not
+# allocate outside a real-time section: link it into a test executable, never into a library.
+add_library(tele_counting_new OBJECT support/counting_new.cpp)
+target_include_directories(tele_counting_new PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(tele_counting_new PRIVATE tele_options)
+
 tele_add_test(test_core
   SOURCES core/test_histogram.cpp core/test_teleop_mapping.cpp core/test_force_mapping.cpp
-          core/test_motion_model.cpp
-  LIBS tele::core)
+          core/test_motion_model.cpp core/test_fixed_ring.cpp
+  LIBS tele::core tele_counting_new)
 # Real-time guard (support/rt_guard.hpp): malloc/lock/wait/write interposers that count calls
 # made inside tele real-time sections. Link it into a test executable, never into a library.
 add_library(tele_rt_guard OBJECT support/rt_guard.cpp)
@@ -30,46 +36,50 @@ tele_add_test(test_threads
   SOURCES threads/test_spsc_ring.cpp threads/test_mailbox.cpp threads/test_periodic_thread.cpp
           threads/test_rt_log.cpp threads/test_rt_guard.cpp
   LIBS tele::threads tele_rt_guard LABELS threaded)
-# Counting global operator new (support/counting_new.hpp), for tests of code that must not
-# allocate outside a real-time section: link it into a test executable, never into a library.
-add_library(tele_counting_new OBJECT support/counting_new.cpp)
-target_include_directories(tele_counting_new PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
-target_link_libraries(tele_counting_new PRIVATE tele_options)
-
 tele_add_test(test_drivers
-  SOURCES drivers/test_kinematics.cpp drivers/test_motion_planner.cpp drivers/test_sim_arm.cpp
-          drivers/test_sim_fts.cpp drivers/test_scripted_operator.cpp drivers/test_sim_camera.cpp
-          drivers/test_arm_mirror.cpp drivers/test_pointer_stylus.cpp
-  LIBS tele::drivers tele_rt_guard tele_counting_new)
+  SOURCES drivers/test_arm_mirror.cpp drivers/test_pointer_stylus.cpp
+  LIBS tele::sim tele_rt_guard tele_counting_new)
+tele_add_test(test_arm
+  SOURCES arm/test_kinematics.cpp arm/test_motion_planner.cpp
+  LIBS tele::sim tele_rt_guard tele_counting_new)
+tele_add_test(test_sim
+  SOURCES sim/test_sim_arm.cpp sim/test_sim_fts.cpp sim/test_scripted_operator.cpp
+          sim/test_sim_camera.cpp
+  LIBS tele::sim tele_rt_guard tele_counting_new)
 tele_add_test(test_video
   SOURCES video/test_jpeg.cpp video/test_frame_pool.cpp video/test_sliced_jpeg_decoder.cpp
           video/test_frame_exchange.cpp
-  LIBS tele::video tele::drivers tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
+  LIBS tele::video tele::sim tele_rt_guard ${TELE_TURBOJPEG_LIBRARY} LABELS threaded)
 tele_add_test(test_net
   SOURCES net/test_wire.cpp net/test_clock_sync.cpp net/test_link_emulator.cpp
           net/test_video_fragments.cpp net/test_secure_session.cpp net/test_udp_channel.cpp
-          net/test_wire_golden.cpp net/test_wire_codec.cpp
+          net/test_wire_golden.cpp net/test_wire_codec.cpp net/test_sim_network.cpp
   LIBS tele::net tele_rt_guard LABELS threaded)
 target_compile_definitions(test_net PRIVATE
   TELE_WIRE_GOLDEN="${CMAKE_CURRENT_SOURCE_DIR}/net/golden/wire_v1.txt")
+# Child processes (process/): exit statuses, where the output goes, the environment, process
+# groups, stopping, timeouts; on /bin/sh and the coreutils, about 2 s.
+tele_add_test(test_process
+  SOURCES process/test_process.cpp
+  LIBS tele::process)
 tele_add_test(test_config
   SOURCES config/test_profile.cpp config/test_motion_model_file.cpp
   LIBS tele::config)
 tele_add_test(test_engine
   SOURCES engine/test_phase_aligner.cpp engine/test_engines.cpp engine/test_camera_command.cpp
           engine/test_command_gate.cpp engine/test_vr_sync.cpp engine/test_security.cpp
-          engine/test_safety.cpp
-  LIBS tele::engine tele_rt_guard LABELS threaded)
+          engine/test_safety.cpp engine/test_safety_supervisor.cpp engine/test_ft_stream.cpp
+  LIBS tele::engine tele::sim tele_rt_guard LABELS threaded)
 tele_add_test(test_integration
   SOURCES integration/test_processes.cpp
-  LIBS tele::net tele::core LABELS "threaded;integration")
+  LIBS tele::net tele::core tele::process LABELS "threaded;integration")
 target_compile_definitions(test_integration PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
 add_dependencies(test_integration tele-demo tele-master tele-slave tele-link tele-keygen)
 set_tests_properties(test_integration PROPERTIES TIMEOUT 300)
 # Long links (250 ms and 1.5 s one way): the whole engine through tele-demo, about 130 s.
 tele_add_test(test_long_delay
   SOURCES integration/test_long_delay.cpp
-  LIBS tele::net tele::core LABELS "threaded;integration")
+  LIBS tele::net tele::core tele::process LABELS "threaded;integration")
 target_compile_definitions(test_long_delay PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
 add_dependencies(test_long_delay tele-demo tele-master tele-slave tele-link)
 set_tests_properties(test_long_delay PROPERTIES TIMEOUT 400)
@@ -77,7 +87,7 @@ set_tests_properties(test_long_delay PROPERTIES TIMEOUT 400)
 # and the link changed under them; about 45 s, under AddressSanitizer too.
 tele_add_test(test_faults
   SOURCES integration/test_faults.cpp
-  LIBS tele::net tele::core LABELS "threaded;integration")
+  LIBS tele::net tele::core tele::process LABELS "threaded;integration")
 target_compile_definitions(test_faults PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-slave>")
 add_dependencies(test_faults tele-master tele-slave tele-link)
 set_tests_properties(test_faults PROPERTIES TIMEOUT 300)
@@ -85,34 +95,31 @@ set_tests_properties(test_faults PROPERTIES TIMEOUT 300)
 # Fuzz targets: their corpus replays (every build) and, with TELE_FUZZ=ON, the fuzzers.
 add_subdirectory(fuzz)
 
-# tele-sweep (perf/sweep): grid expansion, table and CSV, SVG figures; tele-sync-experiment's
-# report (perf/sync): session plan, CSVs, summary, figures; tele-soak's report (perf/soak_report):
-# memory growth, results.csv, summary. Built from the sources rather than the perf library, so
-# that the sanitizer builds (TELE_BUILD_PERF=OFF) test them too.
-set(TELE_SWEEP_SRC ${PROJECT_SOURCE_DIR}/perf/sweep)
-set(TELE_SYNC_SRC ${PROJECT_SOURCE_DIR}/perf/sync)
-tele_add_test(test_perf
-  SOURCES perf/test_sweep_grid.cpp perf/test_sweep_table.cpp perf/test_svg_plot.cpp
-          perf/test_sync_report.cpp perf/test_soak_report.cpp
-          ${TELE_SWEEP_SRC}/sweep_grid.cpp ${TELE_SWEEP_SRC}/sweep_table.cpp
-          ${TELE_SWEEP_SRC}/svg_plot.cpp ${TELE_SWEEP_SRC}/sweep_figures.cpp
-          ${TELE_SYNC_SRC}/sync_report.cpp ${PROJECT_SOURCE_DIR}/perf/soak_report.cpp
-  LIBS tele::config nlohmann_json::nlohmann_json)
-target_include_directories(test_perf PRIVATE ${TELE_SWEEP_SRC} ${TELE_SYNC_SRC}
-                                             ${PROJECT_SOURCE_DIR}/perf)
-# The real tele-sweep on a tiny grid (about 10 s), when the perf tools are built.
-if(TELE_BUILD_PERF)
+if(TELE_BUILD_TOOLS)
+  # The tools' library (tools/): tele-sweep's grid, table and figures, tele-sync-experiment's and
+  # tele-soak's reports, the CSV and SVG writers, all fed synthetic metrics.
+  tele_add_test(test_tools
+    SOURCES tools/test_sweep_grid.cpp tools/test_sweep_table.cpp tools/test_svg_plot.cpp
+            tools/test_sync_report.cpp tools/test_soak_report.cpp
+    LIBS tele::tools)
+  # Whole sessions in lockstep on virtual time, and one beside a real-time tele-demo session.
+  tele_add_test(test_lockstep
+    SOURCES tools/test_lockstep.cpp
+    LIBS tele::lockstep tele::tools LABELS integration)
+  add_dependencies(test_lockstep tele-demo tele-master tele-slave tele-link)
+  set_tests_properties(test_lockstep PROPERTIES TIMEOUT 300)
+  # The real tele-sweep on a tiny grid (about 10 s).
   tele_add_test(test_sweep_integration
-    SOURCES perf/test_tele_sweep.cpp
-    LIBS tele_sweep tele::net LABELS "threaded;integration")
+    SOURCES tools/test_tele_sweep.cpp
+    LIBS tele::tools tele::net LABELS "threaded;integration")
   target_compile_definitions(test_sweep_integration PRIVATE
                              TELE_SWEEP_DIR="$<TARGET_FILE_DIR:tele-sweep>")
   add_dependencies(test_sweep_integration tele-sweep tele-demo tele-master tele-slave tele-link)
   set_tests_properties(test_sweep_integration PROPERTIES TIMEOUT 300)
   # The real tele-calibrate in virtual time on the simulated arm (about a second).
   tele_add_test(test_calibrate_integration
-    SOURCES perf/test_tele_calibrate.cpp
-    LIBS tele::config tele::net LABELS integration)
+    SOURCES tools/test_tele_calibrate.cpp
+    LIBS tele::config tele::net tele::process LABELS integration)
   target_compile_definitions(test_calibrate_integration PRIVATE
                              TELE_CALIBRATE_DIR="$<TARGET_FILE_DIR:tele-calibrate>")
   add_dependencies(test_calibrate_integration tele-calibrate)
@@ -140,9 +147,10 @@ if(TELE_BUILD_GUI)
     LIBS tele::gui_scene glfw tele_counting_new)
   tele_add_gui_test(test_gui_window
     SOURCES gui/test_operator_window.cpp gui/x_input.cpp
-    LIBS tele::gui tele::engine X11::X11 X11::Xtst PkgConfig::STB)
+    LIBS tele::gui tele::engine tele::sim X11::X11 X11::Xtst PkgConfig::STB)
   set_tests_properties(test_gui_window PROPERTIES TIMEOUT 300)
-  tele_add_gui_test(test_gui_demo SOURCES gui/test_gui_demo.cpp LIBS tele::net tele::core)
+  tele_add_gui_test(test_gui_demo SOURCES gui/test_gui_demo.cpp
+    LIBS tele::net tele::core tele::process)
   target_link_libraries(test_gui_demo PRIVATE PkgConfig::STB)
   target_compile_definitions(test_gui_demo PRIVATE TELE_APPS_DIR="$<TARGET_FILE_DIR:tele-demo>")
   add_dependencies(test_gui_demo tele-demo tele-master tele-slave tele-link)

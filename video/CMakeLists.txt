@@ -14,10 +14,11 @@ add_library(tele_video STATIC
   src/jpeg.cpp
   src/sliced_jpeg_decoder.cpp)
 add_library(tele::video ALIAS tele_video)
-target_include_directories(tele_video PUBLIC include)
+target_include_directories(tele_video PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+                           $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)
 # turbojpeg.h and jpeglib.h stay out of the public headers: consumers need neither their paths nor
 # their macros.
 target_include_directories(tele_video SYSTEM PRIVATE ${TELE_TURBOJPEG_INCLUDE_DIR}
                                                      ${TELE_JPEG_INCLUDE_DIR})
 target_link_libraries(tele_video PUBLIC tele::core
-                                 PRIVATE ${TELE_TURBOJPEG_LIBRARY} ${TELE_JPEG_LIBRARY} tele_options)
+                                 PRIVATE ${TELE_TURBOJPEG_LIBRARY} ${TELE_JPEG_LIBRARY} $<BUILD_INTERFACE:tele_options>)

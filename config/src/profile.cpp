@@ -118,6 +118,25 @@ KeyDef text(std::string key, std::vector<std::string> choices, F field) {
       [field](Profile& p, const Value& v) { field(p) = std::get<std::string>(v); },
       [field](const Profile& p) { return detail::tomlQuote(field(const_cast<Profile&>(p))); }};
 }
+// A closed set: the enum's names are the choices (config/include/tele/config/modes.hpp).
+template <typename F>
+KeyDef choice(std::string key, F field) {
+  using E = std::remove_reference_t<decltype(field(std::declval<Profile&>()))>;
+  const std::string name = key;
+  return KeyDef{std::move(key),
+                Kind::kString,
+                0,
+                0,
+                enumChoices<E>(),
+                [field, name](Profile& p, const Value& v) {
+                  const std::optional<E> e = parseEnum<E>(std::get<std::string>(v));
+                  if (!e) throw ConfigError(name + ": '" + std::get<std::string>(v) + "' unknown");
+                  field(p) = *e;
+                },
+                [field](const Profile& p) {
+                  return detail::tomlQuote(enumName(field(const_cast<Profile&>(p))));
+                }};
+}
 template <typename F>
 KeyDef vec3(std::string key, double lo, double hi, F field) {
   return KeyDef{
@@ -284,9 +303,8 @@ const std::vector<KeyDef>& schema() {
         "realtime.cpu_dma_latency_us", -1, 100000,
         [](Profile & p) -> auto& { return p.realtime.cpu_dma_latency_us; }));
 
-    const std::vector<std::string> modes = {"single", "multi"};
-    k.push_back(text(
-        "threading.mode", modes, [](Profile & p) -> auto& { return p.threading.mode; }));
+    k.push_back(choice(
+        "threading.mode", [](Profile & p) -> auto& { return p.threading.mode; }));
     k.push_back(integer(
         "threading.time_slice_us", 0, 1000000,
         [](Profile & p) -> auto& { return p.threading.time_slice_us; }));
@@ -332,9 +350,8 @@ const std::vector<KeyDef>& schema() {
     k.push_back(num(
         "master.haptic_rate_hz", 100, 10000,
         [](Profile & p) -> auto& { return p.master.haptic_rate_hz; }));
-    k.push_back(text(
-        "master.device", {"scripted", "pointer"},
-        [](Profile & p) -> auto& { return p.master.device; }));
+    k.push_back(choice(
+        "master.device", [](Profile & p) -> auto& { return p.master.device; }));
     k.push_back(num(
         "master.position_scale", 0.01, 100,
         [](Profile & p) -> auto& { return p.master.position_scale; }));
@@ -365,9 +382,8 @@ const std::vector<KeyDef>& schema() {
     k.push_back(num(
         "slave.clock_offset_ms", -1e9, 1e9,
         [](Profile & p) -> auto& { return p.slave.clock_offset_ms; }));
-    k.push_back(text(
-        "slave.threading.mode", modes,
-        [](Profile & p) -> auto& { return p.slave.threading.mode; }));
+    k.push_back(choice(
+        "slave.threading.mode", [](Profile & p) -> auto& { return p.slave.threading.mode; }));
     k.push_back(integer(
         "slave.threading.time_slice_us", 0, 1000000,
         [](Profile & p) -> auto& { return p.slave.threading.time_slice_us; }));
@@ -439,9 +455,8 @@ const std::vector<KeyDef>& schema() {
         "operator.arrive_tolerance_mm", 0.1, 100,
         [](Profile & p) -> auto& { return p.op.arrive_tolerance_mm; }));
 
-    k.push_back(text(
-        "sync.mode", {"off", "blocking", "predictive"},
-        [](Profile & p) -> auto& { return p.sync.mode; }));
+    k.push_back(choice(
+        "sync.mode", [](Profile & p) -> auto& { return p.sync.mode; }));
     k.push_back(num(
         "sync.model_a_s_per_mm", 1e-6, 1,
         [](Profile & p) -> auto& { return p.sync.model_a_s_per_mm; }));
@@ -803,6 +818,14 @@ std::vector<int> effectiveCpus(const Profile& p, const std::string& side) {
     }
   }
   return rest;
+}
+
+Quat deviceInBase(const Profile& p) {
+  constexpr double kDegToRad = 3.14159265358979323846 / 180.0;
+  const auto& rpy = p.master.device_rpy_deg;
+  return Quat(Eigen::AngleAxisd(rpy[2] * kDegToRad, Vec3::UnitZ()) *
+              Eigen::AngleAxisd(rpy[1] * kDegToRad, Vec3::UnitY()) *
+              Eigen::AngleAxisd(rpy[0] * kDegToRad, Vec3::UnitX()));
 }
 
 nlohmann::json profileJson(const Profile& p) {

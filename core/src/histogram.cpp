@@ -4,6 +4,8 @@
 #include <bit>
 #include <cmath>
 
+#include "tele/core/counter.hpp"
+
 namespace tele {
 
 int Histogram::bucketIndex(int64_t value) noexcept {

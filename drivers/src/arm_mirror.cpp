@@ -11,7 +11,9 @@ CommandResult MirroredArm::View::commandHandPose(const Pose& /*X_base_hand_targe
   return CommandResult::kInvalid;
 }
 
-void MirroredArm::View::update(int64_t /*now_ns*/) noexcept {}
+DeviceStatus MirroredArm::View::update(int64_t /*now_ns*/) noexcept {
+  return DeviceStatus::kOk;
+}
 
 void MirroredArm::View::hold(int64_t /*now_ns*/) noexcept {}
 
@@ -43,9 +45,10 @@ CommandResult MirroredArm::commandHandPose(const Pose& X_base_hand_target,
   return inner_.commandHandPose(X_base_hand_target, now_ns);
 }
 
-void MirroredArm::update(int64_t now_ns) noexcept {
-  inner_.update(now_ns);
+DeviceStatus MirroredArm::update(int64_t now_ns) noexcept {
+  const DeviceStatus s = inner_.update(now_ns);
   publish();
+  return s;
 }
 
 void MirroredArm::hold(int64_t now_ns) noexcept {

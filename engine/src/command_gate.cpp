@@ -13,22 +13,6 @@ constexpr double kDeadbandAngle_rad = 0.5 * std::numbers::pi / 180.0;
 
 }  // namespace
 
-SyncMode parseSyncMode(const std::string& s) {
-  if (s == "off") return SyncMode::kOff;
-  if (s == "blocking") return SyncMode::kBlocking;
-  if (s == "predictive") return SyncMode::kPredictive;
-  throw ConfigError("sync.mode '" + s + "': expected off, blocking or predictive");
-}
-
-const char* syncModeName(SyncMode m) noexcept {
-  switch (m) {
-    case SyncMode::kOff: return "off";
-    case SyncMode::kBlocking: return "blocking";
-    case SyncMode::kPredictive: return "predictive";
-  }
-  return "?";
-}
-
 CommandGate::CommandGate(SyncMode mode, double deadband_m) noexcept
     : mode_(mode), deadband_m_(deadband_m) {}
 

@@ -18,9 +18,9 @@
 #include <cstdint>
 #include <vector>
 
+#include "tele/arm/kinematics.hpp"
+#include "tele/arm/work_cell.hpp"
 #include "tele/core/types.hpp"
-#include "tele/drivers/kinematics.hpp"
-#include "tele/drivers/work_cell.hpp"
 #include "tele/video/frame.hpp"
 
 namespace tele::detail {

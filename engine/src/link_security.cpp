@@ -46,7 +46,7 @@ net::SecureSession* LinkSecurity::session(Channel which) const noexcept {
   return which == Channel::kControl ? control_.get() : video_.get();
 }
 
-void LinkSecurity::secure(net::UdpChannel& ch, Channel which, const net::PeerAddress& peer) {
+void LinkSecurity::secure(net::DatagramChannel& ch, Channel which, const net::PeerAddress& peer) {
   net::SecureSession* s = session(which);
   if (!s) return;
   ch.secure(*s, side_ == net::Role::kMaster ? peer : net::PeerAddress{});

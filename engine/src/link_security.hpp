@@ -23,7 +23,7 @@ class LinkSecurity {
 
   // Secures `ch` with the channel's session (the master initiates, towards `peer`); nothing
   // when insecure.
-  void secure(net::UdpChannel& ch, Channel which, const net::PeerAddress& peer = {});
+  void secure(net::DatagramChannel& ch, Channel which, const net::PeerAddress& peer = {});
   // The channel's session, or nullptr when insecure.
   [[nodiscard]] net::SecureSession* session(Channel which) const noexcept;
 

@@ -65,7 +65,7 @@ void MasterVideo::open(asio::io_context& io, const net::PeerAddress& peer,
   if (session) channel_->secure(*session, peer);
   channel_->startReceiving([this](std::span<const uint8_t> d, const net::PeerAddress& from,
                                   int64_t t) { onDatagram(d, from, t); });
-  hello_timer_ = std::make_unique<asio::steady_timer>(io);
+  hello_timer_ = std::make_unique<net::Timer>(io);
   sendHello();
 }
 
@@ -96,15 +96,7 @@ void MasterVideo::sendHello() {
 void MasterVideo::onDatagram(std::span<const uint8_t> d, const net::PeerAddress& from,
                              int64_t t_ns) {
   net::Message m;
-  const net::DecodeError e = net::decode(d, m);
-  if (e != net::DecodeError::kOk) {
-    rejects_.count(e);
-    return;
-  }
-  if (!(from == peer_)) {
-    bump(unexpected_peer_);
-    return;
-  }
+  if (!decodeFromPeer(d, from, peer_, rejects_, unexpected_peer_, m)) return;
   const auto* f = std::get_if<net::VideoFragmentMsg>(&m.payload);
   if (!f) {
     bump(wrong_type_);

@@ -18,11 +18,11 @@
 #pragma once
 
 #include <asio/io_context.hpp>
-#include <asio/steady_timer.hpp>
 #include <atomic>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <vector>
+#include "tele/net/timer.hpp"
 
 #include "compositor.hpp"
 #include "tele/config/profile.hpp"
@@ -105,7 +105,7 @@ class MasterVideo {
 
   // Receive stage.
   std::unique_ptr<net::UdpChannel> channel_;
-  std::unique_ptr<asio::steady_timer> hello_timer_;
+  std::unique_ptr<net::Timer> hello_timer_;
   net::PeerAddress peer_;
   net::FrameReassembler reasm_;
   net::RejectCounters rejects_;

@@ -42,7 +42,7 @@ void PhaseAligner::taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed
                   : 0;
   if (outliers_ >= kRestartSamples) {
     delays_seen_ = 0;
-    excess_count_ = 0;
+    excess_.clear();
     outliers_ = 0;
     ++restarts_;
   }
@@ -54,10 +54,7 @@ void PhaseAligner::taken(int64_t deadline_ns, int64_t arrival_ns, int64_t sensed
   const double excess = d - delay_p50_ns_;
   delay_p50_ns_ += step * (excess > 0 ? 0.5 : -0.5);
   constexpr double kLimit = 2e9;  // an excess beyond 2 s is clamped (it counts as a large one)
-  excess_[static_cast<size_t>(excess_next_)] =
-      static_cast<int32_t>(std::clamp(excess, -kLimit, kLimit));
-  excess_next_ = (excess_next_ + 1) % kSpreadWindow;
-  excess_count_ = std::min(excess_count_ + 1, kSpreadWindow);
+  excess_.push(static_cast<int32_t>(std::clamp(excess, -kLimit, kLimit)));
   ++n_;
   // The ticks' phase against the sensing instants: one value on the period's circle (the sender
   // ticks periodically too), averaged as an angle.
@@ -82,8 +79,8 @@ int64_t PhaseAligner::onTick() noexcept {
 
   // The spread, exactly over the window (a copy, partially sorted: some 20 us every kWindow
   // ticks).
-  const auto count = static_cast<size_t>(excess_count_);
-  std::copy_n(excess_.begin(), count, scratch_.begin());
+  const size_t count = excess_.size();
+  for (size_t i = 0; i < count; ++i) scratch_[i] = excess_[i];
   const auto at = static_cast<std::ptrdiff_t>(count * 99 / 100);
   std::nth_element(scratch_.begin(), scratch_.begin() + at,
                    scratch_.begin() + static_cast<std::ptrdiff_t>(count));

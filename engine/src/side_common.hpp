@@ -7,23 +7,22 @@
 #include <atomic>
 #include <cstdint>
 #include <future>
+#include <memory>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include "tele/config/profile.hpp"
 #include "tele/core/clock.hpp"
+#include "tele/core/counter.hpp"
+#include "tele/net/udp_channel.hpp"
 #include "tele/net/wire.hpp"
 #include "tele/threads/periodic_thread.hpp"
 #include "tele/threads/realtime.hpp"
 
 namespace tele::detail {
-
-// Counts one event (or `by`) on a counter that one thread writes and any thread reads: no
-// read-modify-write instruction needed. Real-time safe.
-inline void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
-  a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
-}
 
 // The clock of one side: this machine's monotonic clock plus a simulated offset (zero on real
 // machines; the slave's can be set to check that clock sync corrects it). Real-time safe.
@@ -38,17 +37,34 @@ class LinkWatch {
   explicit LinkWatch(double timeout_ms) : timeout_ns_(msToNs(timeout_ms)) {}
   void heard(int64_t t_ns) noexcept { last_ns_.store(t_ns, std::memory_order_relaxed); }
   [[nodiscard]] int64_t lastNs() const noexcept { return last_ns_.load(std::memory_order_relaxed); }
-  // "connecting" before the first datagram, then "up" or "down".
-  [[nodiscard]] const char* state(int64_t now_ns) const noexcept {
+  // Connecting before the first datagram, then up or down.
+  [[nodiscard]] LinkState state(int64_t now_ns) const noexcept {
     const int64_t last = lastNs();
-    if (last == 0) return "connecting";
-    return now_ns - last <= timeout_ns_ ? "up" : "down";
+    if (last == 0) return LinkState::kConnecting;
+    return now_ns - last <= timeout_ns_ ? LinkState::kUp : LinkState::kDown;
   }
 
  private:
   int64_t timeout_ns_;
   std::atomic<int64_t> last_ns_{0};
 };
+
+// Decodes a datagram that must come from `peer`: false, and counted, when it does not decode or
+// comes from anyone else. The receive thread's; real-time safe.
+inline bool decodeFromPeer(std::span<const uint8_t> d, const net::PeerAddress& from,
+                           const net::PeerAddress& peer, net::RejectCounters& rejects,
+                           std::atomic<uint64_t>& unexpected_peer, net::Message& m) noexcept {
+  const net::DecodeError e = net::decode(d, m);
+  if (e != net::DecodeError::kOk) {
+    rejects.count(e);
+    return false;
+  }
+  if (!(from == peer)) {
+    bump(unexpected_peer);
+    return false;
+  }
+  return true;
+}
 
 // Per-reason counts of rejected datagrams plus the receivers' own reasons.
 inline nlohmann::json rejectsJson(const net::RejectCounters& r, uint64_t wrong_direction,
@@ -70,15 +86,6 @@ inline nlohmann::json rejectsJson(const net::RejectCounters& r, uint64_t wrong_d
 inline RealtimeConfig rtConfig(const Profile& p, const std::string& name, int priority,
                                const std::vector<int>& cpus) {
   return RealtimeConfig{name, priority, cpus, p.realtime.enforce};
-}
-
-inline nlohmann::json realtimeJson(const PeriodicThread& t, bool memory_locked,
-                                   bool cpu_latency_held) {
-  return {{"fifo", t.outcome().fifo},
-          {"affinity", t.outcome().affinity},
-          {"memory_locked", memory_locked},
-          {"cpu_latency_request", cpu_latency_held},
-          {"warning", t.outcome().warning}};
 }
 
 inline std::string cpuListText(const std::vector<int>& cpus) {
@@ -118,19 +125,20 @@ inline std::thread startIoThread(asio::io_context& io, const RealtimeConfig& cfg
 }
 
 // CPU time of the whole process (every thread, user and system) over wall time, in percent of
-// one CPU, between start() and stop() (or now while running).
+// one CPU, between start() and stop() (or now while running). Real time, whatever clock the
+// engine runs on.
 class ProcessCpu {
  public:
   void start() noexcept {
-    wall0_ = nowNs();
+    wall0_ = monotonicNs();
     cpu0_ = cpuNs();
   }
   void stop() noexcept {
-    wall1_ = nowNs();
+    wall1_ = monotonicNs();
     cpu1_ = cpuNs();
   }
   [[nodiscard]] double percent() const noexcept {
-    const int64_t wall = (wall1_ ? wall1_ : nowNs()) - wall0_;
+    const int64_t wall = (wall1_ ? wall1_ : monotonicNs()) - wall0_;
     const int64_t cpu = (cpu1_ ? cpu1_ : cpuNs()) - cpu0_;
     return wall0_ && wall > 0 ? 100.0 * static_cast<double>(cpu) / static_cast<double>(wall) : 0.0;
   }
@@ -142,6 +150,34 @@ class ProcessCpu {
     return int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
   }
   int64_t wall0_ = 0, wall1_ = 0, cpu0_ = 0, cpu1_ = 0;
+};
+
+// What an engine's start() holds for the whole process: the CPUs its threads run on, the memory
+// locked (realtime.lock_memory), the CPU latency request (realtime.cpu_dma_latency_us), and the
+// process's CPU time from start() to stop(). start() and stop() only.
+struct ProcessHold {
+  std::vector<int> cpus;
+  ProcessCpu cpu;
+  bool memory_locked = false;
+  std::unique_ptr<CpuLatencyRequest> cpu_latency;
+
+  // Locks memory and requests the CPU latency as the profile says. Throws when enforced and
+  // refused.
+  void acquire(const Profile& p) {
+    if (p.realtime.lock_memory) memory_locked = lockProcessMemory(p.realtime.enforce);
+    if (p.realtime.cpu_dma_latency_us >= 0) {
+      cpu_latency =
+          std::make_unique<CpuLatencyRequest>(p.realtime.cpu_dma_latency_us, p.realtime.enforce);
+    }
+  }
+  // metrics.json's "realtime" object for the engine's real-time thread `t`.
+  [[nodiscard]] nlohmann::json realtimeJson(const PeriodicThread& t) const {
+    return {{"fifo", t.outcome().fifo},
+            {"affinity", t.outcome().affinity},
+            {"memory_locked", memory_locked},
+            {"cpu_latency_request", cpu_latency != nullptr && cpu_latency->active()},
+            {"warning", t.outcome().warning}};
+  }
 };
 
 }  // namespace tele::detail

@@ -22,12 +22,10 @@ constexpr int64_t kActiveWindowNs = 3'000'000'000;
 // Weight of the newest measurement in the running transfer-time estimate.
 constexpr double kEwma = 0.1;
 
-using detail::bump;
-
 }  // namespace
 
 VrSync::VrSync(const Profile& p, const Mailbox<net::ClockEstimate>& clock)
-    : mode_(parseSyncMode(p.sync.mode)),
+    : mode_(p.sync.mode),
       misop_m_(p.sync.misop_mm * 1e-3),
       vr_frames_(p.sync.vr_motion_frames),
       frame_period_s_(1.0 / p.video.render_hz),
@@ -95,27 +93,22 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
     // The link was down: the display starts over from the real arm, with a fresh history.
     resync_seen_ = rs;
     initialized_ = false;
-    pending_size_ = 0;
-    frame_count_ = 0;
+    pending_.clear();
+    frames_.clear();
     bump(resyncs_);
   }
 
   VrSentCommand c;
   while (sent_ring_.tryPop(c)) {
-    if (pending_size_ == pending_.size()) {  // the oldest never got applied: drop it
-      pending_head_ = (pending_head_ + 1) % pending_.size();
-      --pending_size_;
-      bump(sent_overflow_);
-    }
-    pending_[(pending_head_ + pending_size_++) % pending_.size()] = c;
+    if (!pending_.push(c)) bump(sent_overflow_);  // the oldest never got applied: dropped
     if (c.changed) {
       bump(commands_changed_);
       if (first_command_ns_ == 0) first_command_ns_ = c.sent_ns;
       last_change_ns_ = c.sent_ns;
-      if (misop_size_ < misop_pending_.size()) {
-        misop_pending_[(misop_head_ + misop_size_++) % misop_pending_.size()] = c.sent_ns;
-      } else {
+      if (misop_pending_.full()) {
         bump(misop_overflow_);
+      } else {
+        misop_pending_.push(c.sent_ns);
       }
     }
   }
@@ -136,23 +129,20 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
   const int64_t model_ns =
       mode_ == SyncMode::kOff ? frame_ns : frame_ns + sToNs(0.5 * frame_period_s_);
   const double delay_s = mode_ == SyncMode::kPredictive && synced ? ttrPredS(ce) : 0.0;
-  while (pending_size_ > 0) {
-    const VrSentCommand& next = pending_[pending_head_];
+  while (!pending_.empty()) {
+    const VrSentCommand& next = pending_.front();
     // In order: a falling Ttr estimate must not apply a command before the previous one.
     const int64_t apply_ns = std::max(next.sent_ns + sToNs(delay_s), last_apply_ns_);
     if (apply_ns > model_ns) break;
     last_apply_ns_ = apply_ns;
     applyCommand(next, apply_ns);
-    pending_head_ = (pending_head_ + 1) % pending_.size();
-    --pending_size_;
+    pending_.popFront();
   }
 
   shown = mode_ == SyncMode::kOff ? off_target_ : display_.evaluate(model_ns).X;
   const Vec3 p_model = shown.p;
   if (mode_ == SyncMode::kPredictive) shown.p += correction_;
-  frames_[frame_next_] = Frame{frame_ns, model_ns, shown.p, p_model};
-  frame_next_ = (frame_next_ + 1) % frames_.size();
-  frame_count_ = std::min(frame_count_ + 1, frames_.size());
+  frames_.push(Frame{frame_ns, model_ns, shown.p, p_model});
   resolveArrivals(model_ns);
   shown_box_.write(shown.p);
   return true;
@@ -225,9 +215,7 @@ void VrSync::applyCommand(const VrSentCommand& c, int64_t apply_ns) noexcept {
 
 void VrSync::onArmState(const net::ArmStateMsg& s, int64_t offset_ns) noexcept {
   const int64_t t = s.sampled_ns - offset_ns;
-  real_[real_next_] = RealSample{t, s.X_base_hand.p};
-  real_next_ = (real_next_ + 1) % real_.size();
-  real_count_ = std::min(real_count_ + 1, real_.size());
+  real_.push(RealSample{t, s.X_base_hand.p});
   if (!initialized_) {
     // The display starts (and restarts after a re-anchor) from where the real arm is.
     display_.reset(s.X_base_hand);
@@ -351,13 +339,12 @@ void VrSync::resolveArrivals(int64_t model_ns) noexcept {
 }
 
 void VrSync::checkMisops() noexcept {
-  if (real_count_ == 0) return;
-  const int64_t newest_real = real_[(real_next_ + real_.size() - 1) % real_.size()].t_ns;
-  while (misop_size_ > 0) {
-    const int64_t t = misop_pending_[misop_head_];
+  if (real_.empty()) return;
+  const int64_t newest_real = real_.back().t_ns;
+  while (!misop_pending_.empty()) {
+    const int64_t t = misop_pending_.front();
     if (t > newest_real) return;  // the real arm's pose at t has not arrived yet
-    misop_head_ = (misop_head_ + 1) % misop_pending_.size();
-    --misop_size_;
+    misop_pending_.popFront();
     Vec3 real, shown;
     if (!realAt(t, real) || !shownAt(t, shown)) continue;
     bump(misop_checked_);
@@ -366,8 +353,8 @@ void VrSync::checkMisops() noexcept {
 }
 
 bool VrSync::shownAt(int64_t t_ns, Vec3& p, int64_t* frame_ns) const noexcept {
-  for (size_t i = 1; i <= frame_count_; ++i) {
-    const Frame& f = frames_[(frame_next_ + frames_.size() - i) % frames_.size()];
+  for (size_t i = 0; i < frames_.size(); ++i) {
+    const Frame& f = frames_.back(i);
     if (f.t_ns <= t_ns) {
       p = f.p;
       if (frame_ns) *frame_ns = f.t_ns;
@@ -379,21 +366,21 @@ bool VrSync::shownAt(int64_t t_ns, Vec3& p, int64_t* frame_ns) const noexcept {
 
 bool VrSync::firstFrameAtOrAfter(int64_t model_ns, int64_t& frame_ns) const noexcept {
   bool found = false;
-  for (size_t i = 1; i <= frame_count_; ++i) {
-    const Frame& f = frames_[(frame_next_ + frames_.size() - i) % frames_.size()];
+  for (size_t i = 0; i < frames_.size(); ++i) {
+    const Frame& f = frames_.back(i);
     if (f.model_ns < model_ns) return found;
     frame_ns = f.t_ns;
     found = true;
   }
   // Every frame kept is at or after t: the first of them may not be the first one after t.
-  return found && frame_count_ < frames_.size();
+  return found && !frames_.full();
 }
 
 bool VrSync::modelAt(int64_t t_ns, Vec3& p) const noexcept {
   // Between the two frames whose model instants bracket t, linearly.
   const Frame* after = nullptr;
-  for (size_t i = 1; i <= frame_count_; ++i) {
-    const Frame& f = frames_[(frame_next_ + frames_.size() - i) % frames_.size()];
+  for (size_t i = 0; i < frames_.size(); ++i) {
+    const Frame& f = frames_.back(i);
     if (f.model_ns <= t_ns) {
       if (!after) return false;  // t is beyond the newest frame's model: no bracket yet
       const double w = static_cast<double>(t_ns - f.model_ns) /
@@ -409,8 +396,8 @@ bool VrSync::modelAt(int64_t t_ns, Vec3& p) const noexcept {
 bool VrSync::realAt(int64_t t_ns, Vec3& p) const noexcept {
   // Between the two samples around t, linearly.
   const RealSample* after = nullptr;
-  for (size_t i = 1; i <= real_count_; ++i) {
-    const RealSample& s = real_[(real_next_ + real_.size() - i) % real_.size()];
+  for (size_t i = 0; i < real_.size(); ++i) {
+    const RealSample& s = real_.back(i);
     if (s.t_ns <= t_ns) {
       if (!after || after->t_ns == s.t_ns) {
         p = s.p;
@@ -440,7 +427,7 @@ bool VrSync::look(Vec3& p_hand_base, bool& busy) const noexcept {
 
 VrSyncStatus VrSync::status() {
   VrSyncStatus s;
-  s.mode = syncModeName(mode_);
+  s.mode = mode_;
   s.busy = busy_.load(std::memory_order_relaxed);
   const HistogramSnapshot d = discrepancy_um_.snapshot();
   s.discrepancy_mm_p95 = d.since(status_disc_snap_).percentile(95) / 1e3;
@@ -477,7 +464,7 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
                             ? nsToS(last_arrival_ns_ - first_command_ns_)
                             : 0.0;
   return {
-      {"mode", syncModeName(mode_)},
+      {"mode", enumName(mode_)},
       {"discrepancy_mm_p95", d.percentile(95) / 1e3},
       {"arrival_error_ms_p95", a.percentile(95) / 1e3},
       {"commands_refused", commands_refused},

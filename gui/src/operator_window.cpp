@@ -18,13 +18,13 @@
 #include <map>
 #include <thread>
 
+#include "tele/arm/kinematics.hpp"
+#include "tele/arm/work_cell.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
+#include "tele/core/fixed_ring.hpp"
 #include "tele/core/histogram.hpp"
 #include "tele/core/metrics_json.hpp"
-#include "tele/drivers/kinematics.hpp"
-#include "tele/drivers/work_cell.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/gui/scene_renderer.hpp"
 
 namespace tele::gui {
@@ -32,23 +32,22 @@ namespace tele::gui {
 namespace {
 
 constexpr double kRadToDeg = 57.29577951308232;
-constexpr int kPlotPoints = 300;  // 10 s at 30 points/s
+constexpr size_t kPlotPoints = 300;  // 10 s at 30 points/s
 constexpr int64_t kPlotPeriodNs = 33'333'333;
 constexpr double kHandMetresPerPixel = 0.0005;  // a drag moves the hand 0.5 mm per pixel
 constexpr double kHandMetresPerNotch = 0.005;   // a wheel notch moves it 5 mm in depth
 constexpr double kGhostShowM = 0.003;    // the real arm's ghost shows 3 mm away from the VR arm
 constexpr double kContactShowM = 0.004;  // the contact marker shows within 4 mm of a surface
 
-// A ring of the last kPlotPoints values for ImGui::PlotLines (oldest at `next`).
-struct PlotRing {
-  std::array<float, kPlotPoints> v{};
-  int next = 0;
-  void push(float x) noexcept {
-    v[static_cast<size_t>(next)] = x;
-    next = (next + 1) % kPlotPoints;
-  }
-  [[nodiscard]] float max() const noexcept { return *std::max_element(v.begin(), v.end()); }
-};
+// The last kPlotPoints values of `r` (zeros before them), under "TITLE: now NEWEST".
+void plotRing(const char* id, const char* title, const FixedRing<float>& r, ImVec2 size) {
+  char label[96];
+  std::snprintf(label, sizeof label, "%s: now %.2f", title, r.empty() ? 0.0f : r.back());
+  ImGui::TextUnformatted(label);
+  const float peak = *std::max_element(r.data(), r.data() + r.capacity());
+  ImGui::PlotLines(id, r.data(), static_cast<int>(r.capacity()), static_cast<int>(r.writeIndex()),
+                   nullptr, 0.0f, std::max(1.0f, peak * 1.2f), size);
+}
 
 void glfwErrorToStderr(int code, const char* what) {
   std::fprintf(stderr, "glfw error %d: %s\n", code, what);
@@ -132,8 +131,8 @@ struct OperatorWindow::Impl {
   JointVector q_shown;
   bool have_real = false;
   JointVector q_real = JointVector::Zero();
-  PlotRing plot_delay;
-  PlotRing plot_force;
+  FixedRing<float> plot_delay{kPlotPoints};
+  FixedRing<float> plot_force{kPlotPoints};
   float delay_max = 0.0f;
   float force_max = 0.0f;
   int64_t last_plot_ns = 0;
@@ -497,22 +496,23 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
   estopControls();
   if (have_status) {
     const VrSyncStatus& s = status.sync;
-    ImGui::Text("sync %s", s.mode);
+    ImGui::Text("sync %s", enumName(s.mode));
     ImGui::SameLine();
-    if (std::string(s.mode) == "blocking") {
+    if (s.mode == SyncMode::kBlocking) {
       ImGui::TextColored(stateColour(!s.busy), s.busy ? "BUSY" : "READY");
       ImGui::SameLine();
     }
     ImGui::Text("| refused %llu | discrepancy p95 %.1f mm",
                 static_cast<unsigned long long>(status.commands_refused), s.discrepancy_mm_p95);
-    ImGui::Text("threading %s", status.threading.c_str());
-    if (status.threading == "single") {
+    ImGui::Text("threading %s", enumName(status.threading));
+    if (status.threading == ThreadingMode::kSingle) {
       ImGui::SameLine();
       ImGui::Text("(time slice %d us)", profile.threading.time_slice_us);
     }
     ImGui::Text("link");
     ImGui::SameLine();
-    ImGui::TextColored(stateColour(status.link_state == "up"), "%s", status.link_state.c_str());
+    ImGui::TextColored(stateColour(status.link_state == LinkState::kUp), "%s",
+                       enumName(status.link_state));
     ImGui::SameLine();
     ImGui::Text("| RTT %.2f ms | clock offset %.3f ms | FT lost %llu | FT age %.1f ms",
                 status.rtt_ms, status.clock_offset_ms,
@@ -522,19 +522,8 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
   }
   const float pw = static_cast<float>(l.status.w) - 24.0f;
   const float ph = std::max(40.0f, (static_cast<float>(l.status.h) - 195.0f) / 2.0f);
-  char label[96];
-  std::snprintf(
-      label, sizeof label, "FT delay (ms), last 10 s: now %.2f",
-      plot_delay.v[static_cast<size_t>((plot_delay.next + kPlotPoints - 1) % kPlotPoints)]);
-  ImGui::TextUnformatted(label);
-  ImGui::PlotLines("##delay", plot_delay.v.data(), kPlotPoints, plot_delay.next, nullptr, 0.0f,
-                   std::max(1.0f, plot_delay.max() * 1.2f), ImVec2(pw, ph));
-  std::snprintf(
-      label, sizeof label, "force on the hand (N), last 10 s: now %.2f",
-      plot_force.v[static_cast<size_t>((plot_force.next + kPlotPoints - 1) % kPlotPoints)]);
-  ImGui::TextUnformatted(label);
-  ImGui::PlotLines("##force", plot_force.v.data(), kPlotPoints, plot_force.next, nullptr, 0.0f,
-                   std::max(1.0f, plot_force.max() * 1.2f), ImVec2(pw, ph));
+  plotRing("##delay", "FT delay (ms), last 10 s", plot_delay, ImVec2(pw, ph));
+  plotRing("##force", "force on the hand (N), last 10 s", plot_force, ImVec2(pw, ph));
   ImGui::End();
 }
 

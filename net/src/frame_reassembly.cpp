@@ -37,7 +37,9 @@ int64_t layoutStride(const VideoFragmentMsg& f) noexcept {
 }  // namespace
 
 FrameReassembler::FrameReassembler(size_t slot_count, size_t max_frame_bytes, int64_t timeout_ns)
-    : max_frame_bytes_(max_frame_bytes), timeout_ns_(timeout_ns) {
+    : max_frame_bytes_(max_frame_bytes),
+      timeout_ns_(timeout_ns),
+      history_(std::max<size_t>(64, 4 * slot_count)) {
   if (slot_count == 0) throw Error("frame reassembler: slot count must be at least 1");
   if (max_frame_bytes > kMaxFrameBytes) {
     throw Error("frame reassembler: max frame bytes " + std::to_string(max_frame_bytes) +
@@ -47,7 +49,6 @@ FrameReassembler::FrameReassembler(size_t slot_count, size_t max_frame_bytes, in
   storage_.resize(slot_count * max_frame_bytes);
   slots_.resize(slot_count);
   for (size_t i = 0; i < slot_count; ++i) slots_[i].bytes = storage_.data() + i * max_frame_bytes;
-  history_.resize(std::max<size_t>(64, 4 * slot_count));
 }
 
 FrameReassembler::Result FrameReassembler::add(const VideoFragmentMsg& f,
@@ -199,8 +200,7 @@ size_t FrameReassembler::expire(int64_t now_ns) noexcept {
 void FrameReassembler::reset() noexcept {
   release();
   for (Slot& s : slots_) s.state = SlotState::kFree;
-  for (Retired& r : history_) r.valid = false;
-  history_next_ = 0;
+  history_.clear();
   have_newest_ = false;
 }
 
@@ -217,8 +217,8 @@ FrameReassembler::Slot* FrameReassembler::findFilling(uint32_t frame_id) noexcep
 }
 
 const FrameReassembler::Retired* FrameReassembler::findRetired(uint32_t frame_id) const noexcept {
-  for (const Retired& r : history_) {
-    if (r.valid && r.frame_id == frame_id) return &r;
+  for (size_t i = 0; i < history_.size(); ++i) {
+    if (history_[i].frame_id == frame_id) return &history_[i];
   }
   return nullptr;
 }
@@ -231,8 +231,7 @@ void FrameReassembler::dropSlot(Slot& s, uint64_t& reason) noexcept {
 }
 
 void FrameReassembler::retire(uint32_t frame_id, Fate fate) noexcept {
-  history_[history_next_] = Retired{frame_id, fate, true};
-  history_next_ = (history_next_ + 1) % history_.size();
+  history_.push(Retired{frame_id, fate});
 }
 
 }  // namespace tele::net

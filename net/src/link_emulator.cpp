@@ -173,7 +173,7 @@ void LinkRelay::arm() {
   const int64_t next = pending_.top().release_ns;
   if (next >= armed_for_ns_) return;
   armed_for_ns_ = next;
-  timer_.expires_at(std::chrono::steady_clock::time_point(std::chrono::nanoseconds(next)));
+  timer_.expires_at(TeleClock::time_point(std::chrono::nanoseconds(next)));
   // Re-arming cancels the wait in flight; that cancelled handler must not touch the timer again
   // (it would cancel the new wait in turn and spin).
   timer_.async_wait([this](asio::error_code ec) {
@@ -217,29 +217,31 @@ void LinkRelay::stop() {
   io_.stop();
 }
 
+nlohmann::json LinkShaper::json() const {
+  return nlohmann::json{{"config",
+                         {{"delay_ms", p_.delay_ms},
+                          {"jitter_ms", p_.jitter_ms},
+                          {"loss", p_.loss},
+                          {"reorder", p_.reorder},
+                          {"duplicate", p_.duplicate},
+                          {"bandwidth_mbps", p_.bandwidth_mbps},
+                          {"queue_kb", p_.queue_kb}}},
+                        {"received", stats_.received},
+                        {"forwarded", stats_.forwarded},
+                        {"dropped_loss", stats_.dropped_loss},
+                        {"dropped_queue", stats_.dropped_queue},
+                        {"duplicated", stats_.duplicated},
+                        {"reordered", stats_.reordered},
+                        {"bytes_received", stats_.bytes_received},
+                        {"bytes_forwarded", stats_.bytes_forwarded},
+                        {"scheduled_delay_ms", histogramJson(delay_ns_.snapshot(), 1e6)}};
+}
+
 nlohmann::json LinkRelay::metrics() const {
   auto dir = [&](const LinkShaper& s, const Histogram& late) {
-    const auto& st = s.stats();
-    const auto& p = s.params();
-    return nlohmann::json{
-        {"config",
-         {{"delay_ms", p.delay_ms},
-          {"jitter_ms", p.jitter_ms},
-          {"loss", p.loss},
-          {"reorder", p.reorder},
-          {"duplicate", p.duplicate},
-          {"bandwidth_mbps", p.bandwidth_mbps},
-          {"queue_kb", p.queue_kb}}},
-        {"received", st.received},
-        {"forwarded", st.forwarded},
-        {"dropped_loss", st.dropped_loss},
-        {"dropped_queue", st.dropped_queue},
-        {"duplicated", st.duplicated},
-        {"reordered", st.reordered},
-        {"bytes_received", st.bytes_received},
-        {"bytes_forwarded", st.bytes_forwarded},
-        {"scheduled_delay_ms", histogramJson(s.scheduledDelayNs().snapshot(), 1e6)},
-        {"release_lateness_us", histogramJson(late.snapshot(), 1e3)}};
+    nlohmann::json j = s.json();
+    j["release_lateness_us"] = histogramJson(late.snapshot(), 1e3);
+    return j;
   };
   nlohmann::json channels = nlohmann::json::object();
   for (const auto& ch : channels_) {

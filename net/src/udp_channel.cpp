@@ -64,6 +64,21 @@ PeerAddress resolvePeer(const std::string& host, uint16_t port, const std::strin
   return PeerAddress::fromEndpoint(*results.begin());
 }
 
+namespace {
+class UdpTransport final : public Transport {
+ public:
+  std::unique_ptr<DatagramChannel> open(asio::io_context& io, const std::string& host,
+                                        uint16_t port, const std::string& what) override {
+    return std::make_unique<UdpChannel>(io, host, port, what);
+  }
+};
+}  // namespace
+
+Transport& udpTransport() {
+  static UdpTransport transport;
+  return transport;
+}
+
 UdpChannel::UdpChannel(asio::io_context& io, const std::string& host, uint16_t port,
                        std::string what)
     : what_(std::move(what)), socket_(io), hello_timer_(io) {

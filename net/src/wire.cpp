@@ -109,6 +109,7 @@ const char* safetyStopName(SafetyStop s) noexcept {
     case SafetyStop::kHandSpeed: return "hand_speed";
     case SafetyStop::kJointSpeed: return "joint_speed";
     case SafetyStop::kContact: return "contact";
+    case SafetyStop::kDevice: return "device";
   }
   return "unknown";
 }

@@ -141,9 +141,9 @@ TEST_CASE("profiles load from a path, and a missing one is a clear error") {
 
 TEST_CASE("threading, video and sweep keys") {
   const Profile d = loadProfile("default");
-  CHECK(d.threading.mode == "multi");
+  CHECK(d.threading.mode == ThreadingMode::kMulti);
   CHECK(d.threading.time_slice_us == 0);
-  CHECK(d.slave.threading.mode == "multi");
+  CHECK(d.slave.threading.mode == ThreadingMode::kMulti);
   CHECK(d.video.width == 1280);
   CHECK(d.video.height == 720);
   CHECK(d.sweep.grid.empty());
@@ -152,7 +152,7 @@ TEST_CASE("threading, video and sweep keys") {
       loadProfile("default", {"threading.mode=single", "threading.time_slice_us=500",
                               "video.fps=2.5", "slave.threading.cpus=1",
                               "sweep.grid=[\"video.fps=1,2\", \"video.quality=50\"]"});
-  CHECK(p.threading.mode == "single");
+  CHECK(p.threading.mode == ThreadingMode::kSingle);
   CHECK(p.threading.time_slice_us == 500);
   CHECK(p.video.fps == 2.5);
   CHECK(p.slave.threading.cpus == std::vector<int>{1});
@@ -160,7 +160,7 @@ TEST_CASE("threading, video and sweep keys") {
   // The dump reads back as the same profile.
   const Profile back = parseProfile(dumpProfile(p), "dump");
   CHECK(back.sweep.grid == p.sweep.grid);
-  CHECK(back.threading.mode == "single");
+  CHECK(back.threading.mode == ThreadingMode::kSingle);
 
   const Profile paper = loadProfile("sweep-paper");
   CHECK(paper.threading.cpus == std::vector<int>{0});
@@ -200,7 +200,7 @@ TEST_CASE("the slave and the link keep off the master's CPUs by default") {
 
 TEST_CASE("sync keys, and a calibrated motion model file replacing the model keys") {
   const tele::Profile d = tele::loadProfile("default");
-  CHECK(d.sync.mode == "predictive");
+  CHECK(d.sync.mode == SyncMode::kPredictive);
   CHECK(d.sync.model_a_s_per_mm == 0.022765);
   CHECK(d.sync.model_b_s == 0.457812);
   CHECK(d.op.wait_for_arm);

@@ -12,12 +12,12 @@
 #include <vector>
 
 #include "rt_guard.hpp"
+#include "tele/arm/kinematics.hpp"
+#include "tele/arm/work_cell.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/drivers/arm_mirror.hpp"
-#include "tele/drivers/kinematics.hpp"
-#include "tele/drivers/sim_arm.hpp"
-#include "tele/drivers/sim_camera.hpp"
-#include "tele/drivers/work_cell.hpp"
+#include "tele/sim/sim_arm.hpp"
+#include "tele/sim/sim_camera.hpp"
 #include "wait_for.hpp"
 
 namespace {

@@ -95,12 +95,17 @@ TEST_CASE("blocking: the outcome comparison survives sequence wrap-around") {
   CHECK(gate.onTick(at(10), 3, 2).send);
 }
 
-TEST_CASE("sync mode names") {
-  CHECK(parseSyncMode("off") == SyncMode::kOff);
-  CHECK(parseSyncMode("blocking") == SyncMode::kBlocking);
-  CHECK(parseSyncMode("predictive") == SyncMode::kPredictive);
-  CHECK(std::string(syncModeName(SyncMode::kBlocking)) == "blocking");
-  CHECK_THROWS_AS(parseSyncMode("sometimes"), ConfigError);
+TEST_CASE("mode names: each parses back to itself, unknown ones to nothing") {
+  CHECK(parseEnum<SyncMode>("off") == SyncMode::kOff);
+  CHECK(parseEnum<SyncMode>("blocking") == SyncMode::kBlocking);
+  CHECK(parseEnum<SyncMode>("predictive") == SyncMode::kPredictive);
+  CHECK(std::string(enumName(SyncMode::kBlocking)) == "blocking");
+  CHECK_FALSE(parseEnum<SyncMode>("sometimes").has_value());
+  CHECK(std::string(enumName(LinkState::kDown)) == "down");
+  CHECK(parseEnum<ThreadingMode>("single") == ThreadingMode::kSingle);
+  CHECK(parseEnum<MasterDevice>("pointer") == MasterDevice::kPointer);
+  CHECK(std::string(enumName(static_cast<ThreadingMode>(7))) == "?");
+  CHECK(enumChoices<SyncMode>() == std::vector<std::string>{"off", "blocking", "predictive"});
 }
 
 TEST_CASE("blocking: a command that could not be sent is tried again on the next tick") {

@@ -10,10 +10,10 @@
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
 #include "tele/engine/master_engine.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/net/wire.hpp"
+#include "tele/sim/sim_setup.hpp"
 #include "test_keys.hpp"
 #include "wait_for.hpp"
 
@@ -468,11 +468,91 @@ TEST_CASE("when the slave goes silent the force fades out and the mapping re-anc
   REQUIRE(waitFor(
       [&] {
         const MasterStatus st = s.master->status();
-        return st.force_N == 0.0 && st.link_state == "down" && st.reanchors == 1;
+        return st.force_N == 0.0 && st.link_state == LinkState::kDown && st.reanchors == 1;
       },
       kWaitS));
   s.master->stop();
   const auto m = s.master->metrics();
   CHECK(m["ft_stale_fades"] == 1);
   CHECK(m["reanchors"] == 1);
+}
+
+namespace {
+
+// An integrator's loop: ticks `tick` every `period_ns` on absolute deadlines until stopped, as
+// a ros2_control update() or a haptic SDK's scheduler would.
+class HostLoop {
+ public:
+  template <typename F>
+  HostLoop(int64_t period_ns, F tick)
+      : thread_([this, period_ns, tick] {
+          int64_t next = nowNs();
+          while (run_.load()) {
+            tick(nowNs());
+            next += period_ns;
+            std::this_thread::sleep_for(
+                std::chrono::nanoseconds(std::max<int64_t>(0, next - nowNs())));
+          }
+        }) {}
+  ~HostLoop() { stop(); }
+  void stop() {
+    run_.store(false);
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  std::atomic<bool> run_{true};
+  std::thread thread_;
+};
+
+}  // namespace
+
+TEST_CASE("host-driven engines: the integrator's loops tick both; the cycles stay real-time") {
+  // Multi: only the cycles move to the host's threads. Single: the whole single-thread tick
+  // (receive, cycle, decode or camera) runs there, and tele has no thread of its own but the
+  // log drain.
+  for (const char* mode : {"multi", "single"}) {
+    CAPTURE(mode);
+    test::rtGuardReset();
+    const Profile p = directProfile({"log.level=off", std::string("threading.mode=") + mode,
+                                     std::string("slave.threading.mode=") + mode, "video.fps=15",
+                                     "video.width=640", "video.height=480"});
+    SimSlaveDevices slave_dev(p);
+    SlaveEngine slave(p, slave_dev.mirrored, slave_dev.fts, &slave_dev.camera);
+    slave.start(Drive::kHost);
+    Profile mp = p;
+    mp.net.slave_control_port = slave.controlPort();
+    mp.net.slave_video_port = slave.videoPort();
+    SimMasterDevices master_dev(mp);
+    MasterEngine master(mp, master_dev.op);
+    master_dev.op.watch(&master.operatorView());
+    master.start(Drive::kHost);
+    HostLoop slave_loop(1'000'000, [&](int64_t now) { slave.tick(now); });
+    HostLoop master_loop(1'000'000, [&](int64_t now) { (void)master.tick(now); });
+    REQUIRE(waitFor([&] { return slave.status().ft_samples_sent > 2000; }, kWaitS));
+    REQUIRE(waitFor([&] { return master.status().frames_decoded > 10; }, kWaitS));
+    REQUIRE(waitFor([&] { return slave.status().commands_received > 500; }, kWaitS));
+    const test::RtGuardCounts c = test::rtGuardCounts();
+    master_loop.stop();
+    slave_loop.stop();
+    master.stop();
+    slave.stop();
+    if (test::rtGuardActive()) {
+      CHECK(c.alloc == 0);
+      CHECK(c.dealloc == 0);
+      CHECK(c.lock == 0);
+      CHECK(c.wait == 0);
+      CHECK(c.io == 0);
+    }
+    const auto m = master.metrics();
+    const auto sm = slave.metrics();
+    CHECK(m["threading"]["drive"] == "host");
+    CHECK(sm["threading"]["drive"] == "host");
+    CHECK(m["haptic_ticks"].get<uint64_t>() > 1000);
+    CHECK(sm["control_ticks"].get<uint64_t>() > 1000);
+    CHECK_FALSE(m.contains("haptic_wake_latency_us"));  // no haptic thread of tele's
+    CHECK(m["ft_samples_lost"] == 0);
+    CHECK(m["ft_delay_ms"]["count"].get<uint64_t>() > 0);
+    CHECK(sm["commands_applied"].get<uint64_t>() > 0);
+  }
 }

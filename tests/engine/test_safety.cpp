@@ -14,10 +14,10 @@
 #include "rt_guard.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/engine/master_engine.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
 #include "tele/net/udp_channel.hpp"
 #include "tele/net/wire.hpp"
+#include "tele/sim/sim_setup.hpp"
 #include "test_keys.hpp"
 #include "wait_for.hpp"
 
@@ -128,7 +128,7 @@ class UnlimitedArm final : public RobotArm {
   CommandResult commandHandPose(const Pose& X, int64_t now_ns) noexcept override {
     return inner_.commandHandPose(X, now_ns);
   }
-  void update(int64_t now_ns) noexcept override { inner_.update(now_ns); }
+  DeviceStatus update(int64_t now_ns) noexcept override { return inner_.update(now_ns); }
   void hold(int64_t now_ns) noexcept override { inner_.hold(now_ns); }
   void setSpeedLimits(double, double) override {}
   [[nodiscard]] const ArmState& state() const noexcept override { return inner_.state(); }
@@ -149,7 +149,8 @@ struct RawSlave {
     slave.start();
     master = std::make_unique<FakeMaster>(slave.controlPort());
     master->send(net::HeartbeatMsg{net::Role::kMaster, 0, Pose{}});
-    REQUIRE(waitFor([&] { return master->poll() && slave.status().link_state == "up"; }, kWaitS));
+    REQUIRE(waitFor([&] { return master->poll() && slave.status().link_state == LinkState::kUp; },
+                    kWaitS));
   }
   // Waits until the hand is within 1 mm of p_base (and at rest), polling the stand-in master.
   bool reaches(const Vec3& p_base, double timeout_s = kWaitS) {
@@ -181,7 +182,7 @@ TEST_CASE("the slave's watchdog holds the arm when the master goes silent; a new
   REQUIRE(waitFor(
       [&] {
         const SlaveStatus st = s.slave.status();
-        return st.watchdog_stops == 1 && st.link_state == "down" && !st.moving;
+        return st.watchdog_stops == 1 && st.link_state == LinkState::kDown && !st.moving;
       },
       kWaitS));
   const test::RtGuardCounts held_counts = test::rtGuardCounts();
@@ -203,7 +204,7 @@ TEST_CASE("the slave's watchdog holds the arm when the master goes silent; a new
   REQUIRE(waitFor(
       [&] {
         const SlaveStatus st = s.slave.status();
-        return st.watchdog_resumes == 1 && st.link_state == "up" &&
+        return st.watchdog_resumes == 1 && st.link_state == LinkState::kUp &&
                st.commands_received > received + 300;
       },
       kWaitS));
@@ -248,7 +249,7 @@ TEST_CASE("the force fades within 10 ms when the FT stream stops, and ramps in w
   REQUIRE(waitFor(
       [&] {
         const MasterStatus st = s.master->status();
-        return st.force_N == 0.0 && st.link_state == "down" && st.reanchors == 1;
+        return st.force_N == 0.0 && st.link_state == LinkState::kDown && st.reanchors == 1;
       },
       kWaitS));
   // The slave back on the same port (restarted): the FT stream and the commands resume.
@@ -257,8 +258,8 @@ TEST_CASE("the force fades within 10 ms when the FT stream stops, and ramps in w
   slave2.start();
   REQUIRE(waitFor(
       [&] {
-        return s.master->status().link_state == "up" && s.master->status().force_N > 1.99 &&
-               slave2.status().commands_received > 100;
+        return s.master->status().link_state == LinkState::kUp &&
+               s.master->status().force_N > 1.99 && slave2.status().commands_received > 100;
       },
       kWaitS));
   s.master->stop();
@@ -506,4 +507,183 @@ TEST_CASE("the default limits leave the scripted operator's session alone") {
   CHECK(m["peak_joint_speed_rad_per_s"].get<double>() < 0.5 * p.safety.max_joint_speed_rad_per_s);
   CHECK(m["peak_force_N"].get<double>() > 5.0);  // the operator pressed
   CHECK(m["peak_force_N"].get<double>() < 0.75 * p.safety.contact_stop_N);
+}
+
+namespace {
+
+// Devices that fault on demand, in front of the simulated ones: what a driver reports when its
+// hardware fails (an amplifier trips, a sensor goes silent).
+class FaultyArm final : public RobotArm {
+ public:
+  explicit FaultyArm(RobotArm& inner) : inner_(inner) {}
+  CommandResult commandHandPose(const Pose& X, int64_t now_ns) noexcept override {
+    return inner_.commandHandPose(X, now_ns);
+  }
+  DeviceStatus update(int64_t now_ns) noexcept override {
+    const DeviceStatus s = inner_.update(now_ns);
+    return fault.load() ? DeviceStatus::kHardware : s;
+  }
+  void hold(int64_t now_ns) noexcept override { inner_.hold(now_ns); }
+  [[nodiscard]] const ArmState& state() const noexcept override { return inner_.state(); }
+  [[nodiscard]] Pose homePose() const noexcept override { return inner_.homePose(); }
+  std::atomic<bool> fault{false};
+
+ private:
+  RobotArm& inner_;
+};
+
+class FaultyFts final : public ForceTorqueSensor {
+ public:
+  explicit FaultyFts(ForceTorqueSensor& inner) : inner_(inner) {}
+  [[nodiscard]] double rateHz() const noexcept override { return inner_.rateHz(); }
+  FtReading sample(int64_t now_ns) noexcept override {
+    FtReading r = inner_.sample(now_ns);
+    if (fault.load()) r.status = DeviceStatus::kTimeout;
+    return r;
+  }
+  std::atomic<bool> fault{false};
+
+ private:
+  ForceTorqueSensor& inner_;
+};
+
+class FaultyStylus final : public HapticDevice {
+ public:
+  explicit FaultyStylus(HapticDevice& inner) : inner_(inner) {}
+  HapticSample read(int64_t now_ns) noexcept override {
+    HapticSample s = inner_.read(now_ns);
+    reads.store(reads.load() + 1);
+    if (fault.load()) s.status = DeviceStatus::kDisconnected;
+    return s;
+  }
+  DeviceStatus writeForce(const Vec3& f, int64_t now_ns) noexcept override {
+    force_N.store(f.norm());
+    return inner_.writeForce(f, now_ns);
+  }
+  [[nodiscard]] double maxForceN() const noexcept override { return inner_.maxForceN(); }
+  std::atomic<bool> fault{false};
+  std::atomic<double> force_N{0.0};
+  std::atomic<uint64_t> reads{0};
+
+ private:
+  HapticDevice& inner_;
+};
+
+// A slave whose arm and sensor fault on demand, and the stand-in master.
+struct FaultySlave {
+  explicit FaultySlave(const Profile& p)
+      : dev(p), arm(dev.mirrored), fts(dev.fts), slave(p, arm, fts) {
+    slave.start();
+    master = std::make_unique<FakeMaster>(slave.controlPort());
+    master->send(net::HeartbeatMsg{net::Role::kMaster, 0, Pose{}});
+    REQUIRE(waitFor([&] { return master->poll() && slave.status().link_state == LinkState::kUp; },
+                    kWaitS));
+  }
+  SimSlaveDevices dev;
+  FaultyArm arm;
+  FaultyFts fts;
+  SlaveEngine slave;
+  std::unique_ptr<FakeMaster> master;
+};
+
+}  // namespace
+
+TEST_CASE("a device fault holds the arm, drops commands, and resumes only near the held hand") {
+  for (const bool sensor : {false, true}) {
+    CAPTURE(sensor);
+    FaultySlave r(rawProfile());
+    FakeMaster& fm = *r.master;
+    const auto status = [&] { return r.slave.status(); };
+    // Waits until the faulted device has been called `n` more times (control ticks went by).
+    const auto faultsPass = [&](uint64_t n) {
+      const uint64_t f0 = status().device_faults;
+      REQUIRE(waitFor([&] { return status().device_faults >= f0 + n; }, kWaitS));
+    };
+    (sensor ? r.fts.fault : r.arm.fault).store(true);
+    REQUIRE(waitFor([&] { return fm.poll() && fm.safety.last_stop == net::SafetyStop::kDevice; },
+                    kWaitS));
+    CHECK(status().last_stop == "device");
+    CHECK(fm.safety.resume_guard);
+    if (sensor) {
+      // No reading of a faulted sensor goes out.
+      const uint64_t sent = status().ft_samples_sent;
+      faultsPass(50);
+      CHECK(status().ft_samples_sent == sent);
+    }
+    // Commanded while faulted: dropped, the arm stays.
+    const Vec3 near = fm.home.p + Vec3(0.003, 0.0, 0.0);
+    for (int i = 0; i < 5; ++i) fm.command(near);
+    REQUIRE(waitFor([&] { return status().commands_received >= 5; }, kWaitS));
+    faultsPass(20);
+    CHECK((status().X_base_hand.p - fm.home.p).norm() < 1e-9);
+    // Ok again: a target 2 cm away is refused (the resume guard; sent until the slave has seen
+    // the device recover), then one 3 mm away is obeyed.
+    (sensor ? r.fts.fault : r.arm.fault).store(false);
+    REQUIRE(waitFor(
+        [&] {
+          fm.command(fm.home.p + Vec3(0.02, 0.0, 0.0));
+          return fm.poll() && fm.refusals >= 1;
+        },
+        kWaitS));
+    fm.command(near);
+    REQUIRE(waitFor(
+        [&] {
+          fm.poll();
+          const SlaveStatus st = status();
+          return !st.moving && (st.X_base_hand.p - near).norm() < 1e-3;
+        },
+        kWaitS));
+    const uint64_t sent = status().ft_samples_sent;
+    CHECK(waitFor([&] { return status().ft_samples_sent > sent; }, kWaitS));
+    r.slave.stop();
+    const auto m = r.slave.metrics();
+    CHECK(m["safety"]["device_stops"] == 1);
+    CHECK(m["safety"]["device_dropped_commands"].get<uint64_t>() >= 5);
+    CHECK(m["watchdog"]["resume_refused"].get<uint64_t>() >= 1);
+    const auto& d = m["devices"][sensor ? "fts" : "arm"];
+    CHECK(d["runs"] == 1);
+    CHECK(d["faults"].get<uint64_t>() >= 20);
+    CHECK(d["last"] == (sensor ? "timeout" : "hardware"));
+    CHECK(m["devices"][sensor ? "arm" : "fts"]["faults"] == 0);
+  }
+}
+
+TEST_CASE("a haptic device fault fades the force out and stops commands; it resumes after") {
+  // The untared 8 N bias gives a steady 2 N on the hand (as in the FT fade test above).
+  const Profile p = sessionProfile({"fts.tare_samples=0", "fts.bias_N=[0, 0, 8]",
+                                    "safety.link_timeout_ms=2000", "safety.ft_stale_ms=1000"});
+  SimSlaveDevices slave_dev(p);
+  SlaveEngine slave(p, slave_dev.mirrored, slave_dev.fts);
+  slave.start();
+  Profile mp = p;
+  mp.net.slave_control_port = slave.controlPort();
+  SimMasterDevices master_dev(mp);
+  FaultyStylus stylus(master_dev.op);
+  MasterEngine master(mp, stylus);
+  master.start();
+  REQUIRE(waitFor(
+      [&] { return stylus.force_N.load() > 1.99 && slave.status().commands_received > 100; },
+      kWaitS));
+  stylus.fault.store(true);
+  REQUIRE(waitFor([&] { return stylus.force_N.load() == 0.0; }, kWaitS));
+  // The fade took 10 ticks from the fault: nothing is in flight. 200 ticks later, still nothing
+  // has been sent.
+  const uint64_t received = slave.status().commands_received;
+  const uint64_t reads = stylus.reads.load();
+  REQUIRE(waitFor([&] { return stylus.reads.load() >= reads + 200; }, kWaitS));
+  CHECK(slave.status().commands_received == received);
+  CHECK(stylus.force_N.load() == 0.0);
+  stylus.fault.store(false);
+  REQUIRE(waitFor(
+      [&] {
+        return stylus.force_N.load() > 1.99 && slave.status().commands_received > received + 100;
+      },
+      kWaitS));
+  master.stop();
+  slave.stop();
+  const auto m = master.metrics();
+  CHECK(m["device"]["read"]["runs"] == 1);
+  CHECK(m["device"]["read"]["faults"].get<uint64_t>() >= 200);
+  CHECK(m["device"]["read"]["last"] == "disconnected");
+  CHECK(m["device"]["write"]["faults"] == 0);
 }

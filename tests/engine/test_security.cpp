@@ -13,10 +13,10 @@
 
 #include "tele/config/profile.hpp"
 #include "tele/engine/master_engine.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
 #include "tele/net/secure_session.hpp"
 #include "tele/net/udp_channel.hpp"
+#include "tele/sim/sim_setup.hpp"
 #include "test_keys.hpp"
 #include "wait_for.hpp"
 
@@ -198,13 +198,14 @@ TEST_CASE("a one-way loss (master to slave only) holds the arm, and it resumes w
   REQUIRE(waitFor([&] { return slave.status().moving; }, kWaitS));
   tap.drop_to_slave = true;
   const bool held = waitFor([&] { return slave.status().watchdog_stops == 1; }, kWaitS);
-  INFO("slave: stops " << slave.status().watchdog_stops << " link " << slave.status().link_state
-                       << " commands " << slave.status().commands_received);
+  INFO("slave: stops " << slave.status().watchdog_stops << " link "
+                       << enumName(slave.status().link_state) << " commands "
+                       << slave.status().commands_received);
   REQUIRE(held);
   const uint64_t applied_before = slave.status().commands_received;
   // The operator keeps moving the stylus while the slave hears nothing, for half a second.
   std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  CHECK(master.status().link_state == "up");  // the slave's datagrams still arrive
+  CHECK(master.status().link_state == LinkState::kUp);  // the slave's datagrams still arrive
   tap.drop_to_slave = false;
   REQUIRE(waitFor([&] { return slave.status().watchdog_resumes == 1; }, kWaitS));
   // Commands flow and move the arm again.

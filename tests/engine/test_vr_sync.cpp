@@ -10,7 +10,7 @@
 
 #include "tele/config/profile.hpp"
 #include "tele/core/clock.hpp"
-#include "tele/drivers/sim_arm.hpp"
+#include "tele/sim/sim_arm.hpp"
 
 using namespace tele;
 

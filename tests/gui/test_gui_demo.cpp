@@ -11,6 +11,7 @@
 #include "tele/core/metrics_json.hpp"
 
 namespace fs = std::filesystem;
+using tele::ExitStatus;
 using tele::test::run;
 
 namespace {
@@ -50,10 +51,11 @@ TEST_CASE("tele-demo --gui opens the window, writes the screenshot and reports t
   // screenshot at 5 s leaves 5 s for the first camera frame to arrive, and 5 s for the window
   // frame that takes it.
   const auto r =
-      run(kBin + "/tele-demo --gui --duration 10 --screenshot " + shot.string() +
-          " --screenshot-after 5 --set video.fps=30 --metrics-dir " + dir.string() + ports());
+      run(kBin + "/tele-demo", "--gui --duration 10 --screenshot " + shot.string() +
+                                   " --screenshot-after 5 --set video.fps=30 --metrics-dir " +
+                                   dir.string() + ports());
   INFO(r.output);
-  REQUIRE(r.code == 0);
+  REQUIRE(r.status == ExitStatus::exited(0));
   CHECK(r.output.find("Window 1920x1080:") != std::string::npos);
 
   int w = 0;
@@ -90,27 +92,33 @@ TEST_CASE("tele-demo --gui opens the window, writes the screenshot and reports t
 
 TEST_CASE("options that cannot work are refused with one clear line, nothing started") {
   struct Case {
-    std::string cmd;
+    std::string exe;
+    std::string args;
     std::string says;
+    bool no_display = false;  // run without DISPLAY in the environment
   };
   const Case cases[] = {
-      {"env -u DISPLAY " + kBin + "/tele-demo --gui --duration 2", "DISPLAY is not set"},
-      {kBin + "/tele-demo --gui --headless --duration 2", "exclude each other"},
-      {kBin + "/tele-demo --screenshot x.png --duration 2", "--screenshot needs the window"},
-      {kBin + "/tele-demo --gui --screenshot x.png --screenshot-after 5 --duration 2",
+      {"tele-demo", "--gui --duration 2", "DISPLAY is not set", true},
+      {"tele-demo", "--gui --headless --duration 2", "exclude each other"},
+      {"tele-demo", "--screenshot x.png --duration 2", "--screenshot needs the window"},
+      {"tele-demo", "--gui --screenshot x.png --screenshot-after 5 --duration 2",
        "not before the end of the run"},
-      {kBin + "/tele-master --set master.device=pointer --duration 1", "add --gui"},
-      {kBin + "/tele-demo --set master.device=pointer --duration 2", "add --gui"},
-      {"env -u DISPLAY " + kBin + "/tele-master --gui --duration 1", "DISPLAY is not set"},
-      {kBin + "/tele-demo --gui --screenshot /dev/null/x.png --screenshot-after 1 --duration 2",
+      {"tele-master", "--set master.device=pointer --duration 1", "add --gui"},
+      {"tele-demo", "--set master.device=pointer --duration 2", "add --gui"},
+      {"tele-master", "--gui --duration 1", "DISPLAY is not set", true},
+      {"tele-demo", "--gui --screenshot /dev/null/x.png --screenshot-after 1 --duration 2",
        "cannot make the directory"},
-      {kBin + "/tele-demo --gui --window-fps 0.5 --duration 2", "must be 0 or in 1..1000"},
-      {kBin + "/tele-master --set master.device=joystick --duration 1", "master.device"},
+      {"tele-demo", "--gui --window-fps 0.5 --duration 2", "must be 0 or in 1..1000"},
+      {"tele-master", "--set master.device=joystick --duration 1", "master.device"},
   };
   for (const Case& c : cases) {
-    CAPTURE(c.cmd);
-    const auto r = run(c.cmd);
-    CHECK(r.code == 2);
+    CAPTURE(c.exe);
+    CAPTURE(c.args);
+    CAPTURE(c.no_display);
+    tele::EnvChanges env;
+    if (c.no_display) env.unset = {"DISPLAY"};
+    const auto r = run(kBin + "/" + c.exe, c.args, env);
+    CHECK(r.status == ExitStatus::exited(2));
     CHECK(r.output.find(c.says) != std::string::npos);
     CHECK(r.output.find("ready") == std::string::npos);
   }

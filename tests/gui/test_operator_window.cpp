@@ -14,9 +14,9 @@
 #include "tele/core/clock.hpp"
 #include "tele/core/error.hpp"
 #include "tele/engine/master_engine.hpp"
-#include "tele/engine/sim_setup.hpp"
 #include "tele/engine/slave_engine.hpp"
 #include "tele/gui/operator_window.hpp"
+#include "tele/sim/sim_setup.hpp"
 #include "test_keys.hpp"
 #include "x_input.hpp"
 
@@ -225,7 +225,8 @@ TEST_CASE("the operator window shows the decoded frames, follows the arm and dri
 
 TEST_CASE("the E-STOP button and the E key engage the slave's e-stop; Clear and shift+E clear it") {
   GuiSession s({"video.enabled=false"});
-  REQUIRE(s.frames([&] { return s.status.safety_valid && s.status.link_state == "up"; }, kWaitS));
+  REQUIRE(s.frames([&] { return s.status.safety_valid && s.status.link_state == LinkState::kUp; },
+                   kWaitS));
   CHECK_FALSE(s.status.estop_engaged);
   auto click = [&](const char* label) {
     const gui::Rect b = s.window->buttonRect(label);

@@ -75,7 +75,7 @@ constexpr double kTickSlackMs = 500.0;
 // and locked, since the engines allocate at start-up and mlockall keeps every page resident.
 constexpr double kWarmupS = 2.0;
 // A process that lived through the faults may have grown by at most this much after its
-// warm-up, the soak's goal (perf/README.md, tele-soak). After the warm-up a case runs 3 to 7 s,
+// warm-up, the soak's goal (tools/README.md, tele-soak). After the warm-up a case runs 3 to 7 s,
 // 1000 FT samples, 1000 commands and 10 video frames of 1280x720 (230 kB of JPEG) a second,
 // through one to three faults: a leak of 350 bytes per FT sample or command, or of 35 kB per
 // video frame, or anything the size of a frame per fault, exceeds it. What it leaves room for is
@@ -153,7 +153,8 @@ struct Instance {
   std::string side;
   int number = 1;
   std::unique_ptr<tele::test::TestProcess> proc;
-  int expected_exit = 0;  // 0: stopped by SIGTERM; -SIGKILL: killed as by a crash
+  // exited(0): stopped by SIGTERM; killed(SIGKILL): killed as by a crash.
+  tele::ExitStatus expected_exit;
   bool stopped = false;
   int64_t ready_ns = 0;
   int64_t stopped_ns = 0;
@@ -230,7 +231,8 @@ class FaultSession {
   void stop(const std::string& side, int sig) {
     Instance* inst = current(side);
     REQUIRE(inst != nullptr);
-    inst->expected_exit = sig == SIGTERM ? 0 : -sig;
+    inst->expected_exit =
+        sig == SIGTERM ? tele::ExitStatus::exited(0) : tele::ExitStatus::killed(sig);
     inst->proc->stop(sig, 60.0);
     inst->stopped = true;
     inst->stopped_ns = tele::nowNs();
@@ -389,9 +391,10 @@ class FaultSession {
       INFO(inst->name << " log:\n" << log);
       CHECK(inst->stopped);
       CHECK_FALSE(inst->proc->timedOut());
-      CHECK(inst->proc->exitCode() == inst->expected_exit);
+      REQUIRE(inst->proc->status());
+      CHECK(*inst->proc->status() == inst->expected_exit);
       CHECK_FALSE(hasSanitizerReport(log));
-      if (inst->expected_exit == 0) CHECK(fs::exists(inst->metricsPath(dir_)));
+      if (inst->expected_exit.ok()) CHECK(fs::exists(inst->metricsPath(dir_)));
     }
   }
 

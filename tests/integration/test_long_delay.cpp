@@ -28,12 +28,12 @@ void longDelayRun(double delay_ms, double duration_s) {
   // 1 s and 0.5 s (the defaults are 100 and 50 ms, which a sanitizer build's stalls on a busy
   // machine could trip) a link of 1.5 s one way still shows it, since any count from the send
   // would trip at once.
-  const tele::test::RunResult r = tele::test::run(
-      tele::test::demoCommand(kBin, dir, delay_ms, freePort(), freePort(), duration_s) +
-      " --set operator.repeat=false --set video.width=640 --set video.height=480" +
-      " --set safety.link_timeout_ms=1000 --set safety.ft_stale_ms=500");
+  const tele::CommandResult r = tele::test::run(tele::test::concat(
+      tele::test::demoCommand(kBin, dir, delay_ms, freePort(), freePort(), duration_s),
+      tele::test::words("--set operator.repeat=false --set video.width=640 --set video.height=480"
+                        " --set safety.link_timeout_ms=1000 --set safety.ft_stale_ms=500")));
   INFO(r.output);
-  REQUIRE(r.code == 0);
+  REQUIRE(r.status == tele::ExitStatus::exited(0));
   const auto m = tele::readJsonFile(dir + "/master.json");
   const auto s = tele::readJsonFile(dir + "/slave.json");
   const auto l = tele::readJsonFile(dir + "/link.json");

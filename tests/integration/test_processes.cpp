@@ -3,11 +3,7 @@
 // hostile traffic on the ports is counted and harmless, bad input stops start-up with one line.
 #include <doctest/doctest.h>
 
-#include <sys/wait.h>
-
-#include <array>
 #include <csignal>
-#include <cstdio>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -22,6 +18,7 @@
 #include "tele/core/metrics_json.hpp"
 #include "tele/core/version.hpp"
 #include "tele/net/udp_channel.hpp"
+#include "tele/process/process.hpp"
 #include "test_process.hpp"
 #include "wait_for.hpp"
 
@@ -31,12 +28,15 @@ namespace {
 
 const std::string kBin = TELE_APPS_DIR;
 
+using tele::CommandResult;
+using tele::ExitStatus;
+using tele::test::concat;
 using tele::test::freePort;
 using tele::test::kFtExcessMaxMs;
 using tele::test::kVideoLatencyMaxMs;
 using tele::test::run;
-using tele::test::RunResult;
 using tele::test::waitFor;
+using tele::test::words;
 
 // Everything in a text file so far ("" when it does not exist yet).
 std::string readText(const std::string& path) {
@@ -46,8 +46,8 @@ std::string readText(const std::string& path) {
   return ss.str();
 }
 
-std::string demoCommand(const std::string& dir, double delay_ms, uint16_t slave_port,
-                        uint16_t link_port, double duration_s) {
+std::vector<std::string> demoCommand(const std::string& dir, double delay_ms, uint16_t slave_port,
+                                     uint16_t link_port, double duration_s) {
   return tele::test::demoCommand(kBin, dir, delay_ms, slave_port, link_port, duration_s);
 }
 
@@ -60,9 +60,9 @@ TEST_CASE("the measured FT delay follows the configured link delay (5 ms vs 20 m
   const double delays[2] = {5.0, 20.0};
   for (int i = 0; i < 2; ++i) {
     const std::string dir = base + "/" + std::to_string(static_cast<int>(delays[i]));
-    const RunResult r = run(demoCommand(dir, delays[i], freePort(), freePort(), 6.0));
+    const CommandResult r = run(demoCommand(dir, delays[i], freePort(), freePort(), 6.0));
     INFO(r.output);
-    REQUIRE(r.code == 0);
+    REQUIRE(r.status == ExitStatus::exited(0));
     const auto m = tele::readJsonFile(dir + "/master.json");
     const auto s = tele::readJsonFile(dir + "/slave.json");
     const auto l = tele::readJsonFile(dir + "/link.json");
@@ -94,11 +94,12 @@ TEST_CASE("each threading mode carries force and video through the link, process
   for (const std::string mode : {"single", "multi"}) {
     CAPTURE(mode);
     const std::string dir = base + "/" + mode;
-    const RunResult r = run(demoCommand(dir, 5.0, freePort(), freePort(), 5.0) + " --threading " +
-                            mode + " --set video.width=640 --set video.height=480" +
-                            " --set video.fps=10 --set link.bandwidth_mbps=200");
+    const CommandResult r =
+        run(concat(demoCommand(dir, 5.0, freePort(), freePort(), 5.0),
+                   words("--threading " + mode + " --set video.width=640 --set video.height=480" +
+                         " --set video.fps=10 --set link.bandwidth_mbps=200")));
     INFO(r.output);
-    REQUIRE(r.code == 0);
+    REQUIRE(r.status == ExitStatus::exited(0));
     const auto m = tele::readJsonFile(dir + "/master.json");
     const auto s = tele::readJsonFile(dir + "/slave.json");
     const auto l = tele::readJsonFile(dir + "/link.json");
@@ -132,10 +133,10 @@ TEST_CASE("each sync mode runs the pick-and-place through the link, processes ap
   for (const std::string mode : {"off", "predictive", "blocking"}) {
     CAPTURE(mode);
     const std::string dir = base + "/" + mode;
-    const RunResult r = run(demoCommand(dir, 5.0, freePort(), freePort(), 12.0) +
-                            " --set video.enabled=false --set sync.mode=" + mode);
+    const CommandResult r = run(concat(demoCommand(dir, 5.0, freePort(), freePort(), 12.0),
+                                       words("--set video.enabled=false --set sync.mode=" + mode)));
     INFO(r.output);
-    REQUIRE(r.code == 0);
+    REQUIRE(r.status == ExitStatus::exited(0));
     master[mode] = tele::readJsonFile(dir + "/master.json");
     slave[mode] = tele::readJsonFile(dir + "/slave.json");
     const auto& sy = master[mode]["sync"];
@@ -181,10 +182,10 @@ TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing cra
   const uint16_t link_port = freePort();
   // tele-demo's own output into a file, to see the session running while it runs.
   const std::string out = dir + ".out";
-  fs::remove(out);
-  RunResult r;
-  std::thread demo(
-      [&] { r = run(demoCommand(dir, 5.0, slave_port, link_port, 6.0) + " > " + out); });
+  tele::SpawnOptions to_file;
+  to_file.out = tele::Output::file(out);
+  to_file.err = tele::Output::toStdout();
+  tele::Process demo(demoCommand(dir, 5.0, slave_port, link_port, 6.0), to_file);
   // Wait for the master's first status line (tele-demo relays it once slave, link and master are
   // all ready, however long a sanitizer build takes to start them), then attack both ports.
   const bool running =
@@ -199,11 +200,11 @@ TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing cra
     if (attacker.sendTo(junk, i % 2 ? to_slave : to_link)) ++sent;
     if (i % 100 == 0) std::this_thread::sleep_for(std::chrono::milliseconds(2));
   }
-  demo.join();
-  r.output = readText(out);
-  INFO(r.output);
+  const std::optional<ExitStatus> st = demo.wait(tele::test::kCommandTimeout_s);
+  INFO(readText(out));
   REQUIRE(running);
-  REQUIRE(r.code == 0);
+  REQUIRE(st);
+  REQUIRE(*st == ExitStatus::exited(0));
   CHECK(sent > 0);
   const auto s = tele::readJsonFile(dir + "/slave.json");
   const auto m = tele::readJsonFile(dir + "/master.json");
@@ -232,9 +233,10 @@ TEST_CASE("bad configuration and command-line values stop start-up with one clea
   };
   for (const char* exe : {"tele-master", "tele-slave", "tele-link", "tele-demo"}) {
     for (const auto& c : cases) {
-      const RunResult r = run(kBin + "/" + exe + " " + c.args + " --duration 1");
+      const CommandResult r = run(kBin + "/" + exe, c.args + " --duration 1");
       INFO(exe << " " << c.args << " -> " << r.output);
-      CHECK(r.code != 0);
+      CHECK(r.status.signal == 0);
+      CHECK(r.status.code != 0);
       CHECK(r.output.find(c.expect) != std::string::npos);
       // One line, and nothing started (no "ready").
       CHECK(std::count(r.output.begin(), r.output.end(), '\n') == 1);
@@ -245,9 +247,9 @@ TEST_CASE("bad configuration and command-line values stop start-up with one clea
 
 TEST_CASE("every executable says what it is; result files say what produced them") {
   for (const char* exe : {"tele-master", "tele-slave", "tele-link", "tele-demo", "tele-keygen"}) {
-    const RunResult r = run(kBin + "/" + exe + " --version");
+    const CommandResult r = run({kBin + "/" + exe, "--version"});
     INFO(exe << " -> " << r.output);
-    CHECK(r.code == 0);
+    CHECK(r.status == ExitStatus::exited(0));
     CHECK(r.output.rfind(std::string(exe) + " " + tele::versionString() + " (git " +
                              tele::gitRevision() + ")\n",
                          0) == 0);
@@ -255,9 +257,9 @@ TEST_CASE("every executable says what it is; result files say what produced them
   // The resolved profile, overrides applied, and the build beside the figures.
   const std::string dir = (fs::temp_directory_path() / "tele_it_provenance").string();
   fs::remove_all(dir);
-  const RunResult r = run(demoCommand(dir, 7.5, freePort(), freePort(), 2.0));
+  const CommandResult r = run(demoCommand(dir, 7.5, freePort(), freePort(), 2.0));
   INFO(r.output);
-  REQUIRE(r.code == 0);
+  REQUIRE(r.status == ExitStatus::exited(0));
   for (const char* side : {"master", "slave"}) {
     CAPTURE(side);
     const auto j = tele::readJsonFile(dir + "/" + side + ".json");
@@ -271,25 +273,26 @@ TEST_CASE("every executable says what it is; result files say what produced them
 TEST_CASE("a port in use is a clear start-up error") {
   asio::io_context io;
   tele::net::UdpChannel squatter(io, "127.0.0.1", 0, "squatter");
-  const RunResult r =
-      run(kBin + "/tele-slave --duration 1 --insecure --set net.slave_control_port=" +
-          std::to_string(squatter.localPort()));
+  const CommandResult r =
+      run(kBin + "/tele-slave", "--duration 1 --insecure --set net.slave_control_port=" +
+                                    std::to_string(squatter.localPort()));
   INFO(r.output);
-  CHECK(r.code != 0);
+  CHECK(r.status.signal == 0);
+  CHECK(r.status.code != 0);
   CHECK(r.output.find("slave control: cannot bind UDP 127.0.0.1:") != std::string::npos);
 }
 
 TEST_CASE("the link's keys: made by tele-keygen, required, refused when open to others") {
   const std::string dir = (fs::temp_directory_path() / "tele_it_keys").string();
   fs::remove_all(dir);
-  RunResult r = run(kBin + "/tele-keygen " + dir);
+  CommandResult r = run({kBin + "/tele-keygen", dir});
   INFO(r.output);
-  REQUIRE(r.code == 0);
+  REQUIRE(r.status == ExitStatus::exited(0));
   CHECK((fs::status(dir + "/slave.key").permissions() & fs::perms::all) ==
         (fs::perms::owner_read | fs::perms::owner_write));
   // Keys are never overwritten by accident.
-  r = run(kBin + "/tele-keygen " + dir);
-  CHECK(r.code == 2);
+  r = run({kBin + "/tele-keygen", dir});
+  CHECK(r.status == ExitStatus::exited(2));
   CHECK(r.output.find("exists: pass --force") != std::string::npos);
 
   struct Case {
@@ -307,9 +310,9 @@ TEST_CASE("the link's keys: made by tele-keygen, required, refused when open to 
            Case{"tele-master", "--set security.key_dir=" + dir + "/odd", "is not a regular file"},
            Case{"tele-demo", "--set security.key_dir=/nonexistent", "/nonexistent/master.key"},
        }) {
-    r = run(kBin + "/" + c.exe + " --duration 1 " + c.args + ports);
+    r = run(kBin + "/" + c.exe, "--duration 1 " + c.args + ports);
     INFO(c.exe << " " << c.args << " -> " << r.output);
-    CHECK(r.code == 2);
+    CHECK(r.status == ExitStatus::exited(2));
     CHECK(r.output.find(c.expect) != std::string::npos);
     CHECK(std::count(r.output.begin(), r.output.end(), '\n') == 1);
     CHECK(r.output.find("ready") == std::string::npos);
@@ -317,15 +320,15 @@ TEST_CASE("the link's keys: made by tele-keygen, required, refused when open to 
   // A secret key group or others can read is refused, naming the fix.
   fs::rename(dir + "/slave.key", dir + "/slave.key.orig");
   fs::rename(dir + "/open.key", dir + "/slave.key");
-  r = run(kBin + "/tele-slave --duration 1 --set security.key_dir=" + dir + ports);
+  r = run(kBin + "/tele-slave", "--duration 1 --set security.key_dir=" + dir + ports);
   INFO(r.output);
-  CHECK(r.code == 2);
+  CHECK(r.status == ExitStatus::exited(2));
   CHECK(r.output.find("is accessible by group or others (mode 0640): chmod 600") !=
         std::string::npos);
 
   // --insecure runs, and says so loudly.
-  r = run(kBin + "/tele-slave --duration 0.5 --insecure" + ports);
-  CHECK(r.code == 0);
+  r = run(kBin + "/tele-slave", "--duration 0.5 --insecure" + ports);
+  CHECK(r.status == ExitStatus::exited(0));
   CHECK(r.output.find("INSECURE LINK") != std::string::npos);
   CHECK(r.output.find("command the arm") != std::string::npos);
   fs::remove_all(dir);
@@ -335,7 +338,7 @@ TEST_CASE("SIGINT and SIGTERM stop each executable cleanly, with its metrics wri
   const std::string dir = (fs::temp_directory_path() / "tele_it_signals").string();
   fs::remove_all(dir);
   fs::create_directories(dir);
-  REQUIRE(run(kBin + "/tele-keygen " + dir + "/keys").code == 0);
+  REQUIRE(run({kBin + "/tele-keygen", dir + "/keys"}).status == ExitStatus::exited(0));
   const std::string port = std::to_string(freePort());
   struct Case {
     std::string exe;
@@ -362,12 +365,12 @@ TEST_CASE("SIGINT and SIGTERM stop each executable cleanly, with its metrics wri
     tele::test::TestProcess p(c.exe, argv, dir + "/" + c.exe + ".log");
     const bool ready = p.waitReady(120.0);
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
-    const int code = p.stop(c.signal, 120.0);
+    const ExitStatus st = p.stop(c.signal, 120.0);
     const std::string log = p.log();
     INFO(c.exe << ": " << log);
     REQUIRE(ready);
     CHECK_FALSE(p.timedOut());
-    CHECK(code == 0);
+    CHECK(st == ExitStatus::exited(0));
     CHECK(log.find(": ready") != std::string::npos);
     CHECK(log.find("summary:") != std::string::npos);
     REQUIRE(fs::exists(out));

@@ -1,6 +1,7 @@
 #include <doctest/doctest.h>
 
 #include <array>
+#include <asio/steady_timer.hpp>
 #include <cmath>
 #include <thread>
 #include <vector>

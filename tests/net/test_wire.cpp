@@ -1285,7 +1285,7 @@ TEST_CASE("safety states round-trip with the documented layout") {
   CHECK(std::get<SafetyStateMsg>(m.payload).resume_guard);
   // Every reason round-trips, and has its own snake_case name.
   std::vector<std::string> names;
-  for (int r = 0; r <= static_cast<int>(SafetyStop::kContact); ++r) {
+  for (int r = 0; r <= static_cast<int>(SafetyStop::kDevice); ++r) {
     CAPTURE(r);
     SafetyStateMsg x;
     x.last_stop = static_cast<SafetyStop>(r);
@@ -1308,7 +1308,7 @@ TEST_CASE("malformed safety states are rejected with their reasons") {
       b[kHeaderSize] = static_cast<uint8_t>(v);
       CHECK(decodeBytes(b) == DecodeError::kOutOfRange);
     }
-    for (const int v : {7, 200}) {
+    for (const int v : {8, 200}) {
       auto b = good;
       b[kHeaderSize + 1] = static_cast<uint8_t>(v);
       CHECK(decodeBytes(b) == DecodeError::kOutOfRange);

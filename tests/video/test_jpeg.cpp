@@ -13,10 +13,10 @@
 #include <vector>
 
 #include "rt_guard.hpp"
+#include "tele/arm/work_cell.hpp"
 #include "tele/core/error.hpp"
-#include "tele/drivers/sim_arm.hpp"
-#include "tele/drivers/sim_camera.hpp"
-#include "tele/drivers/work_cell.hpp"
+#include "tele/sim/sim_arm.hpp"
+#include "tele/sim/sim_camera.hpp"
 #include "tele/video/frame.hpp"
 #include "tele/video/jpeg.hpp"
 

@@ -50,14 +50,14 @@ void PeriodicThread::run() {
   setup_state_.store(1);
   setup_state_.notify_all();
 
-  int64_t deadline = nowNs() + period_ns_;
+  int64_t deadline = monotonicNs() + period_ns_;
   uint64_t index = 0;
   while (running_.load(std::memory_order_relaxed)) {
     const timespec ts = toTimespec(deadline);
     // Only a signal interrupts an absolute sleep; any other error would not go away by retrying.
     while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
     }
-    const int64_t wake = nowNs();
+    const int64_t wake = monotonicNs();
     wake_latency_.record(wake - deadline);
 
     setRealtimeSection(realtime_tick_);
@@ -67,7 +67,7 @@ void PeriodicThread::run() {
 
     // Next deadline; skip (and count) the ones already past instead of running late ticks.
     deadline += period_ns_ + shift;
-    const int64_t now = nowNs();
+    const int64_t now = monotonicNs();
     if (deadline <= now) {
       const int64_t behind = (now - deadline) / period_ns_ + 1;
       deadline += behind * period_ns_;

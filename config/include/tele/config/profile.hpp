@@ -18,6 +18,8 @@
 #include <string>
 #include <vector>
 
+#include "tele/config/modes.hpp"
+#include "tele/core/types.hpp"
 #include "tele/net/link_emulator.hpp"
 
 namespace tele {
@@ -99,7 +101,7 @@ struct RealtimeSettings {
 //           the decode thread runs before it yields the CPU (0: whole frames).
 // Priorities are SCHED_FIFO (0: SCHED_OTHER). In single mode the one thread has haptic_priority.
 struct ThreadingConfig {
-  std::string mode = "multi";
+  ThreadingMode mode = ThreadingMode::kMulti;
   int time_slice_us = 0;
   std::vector<int> cpus;  // every thread of the master; empty: any CPU
   int haptic_priority = 80;
@@ -113,7 +115,7 @@ struct ThreadingConfig {
 // (capture, encode, send) on one thread; multi gives each its own. The camera step is whole
 // frames in either mode; time_slice_us is kept for symmetry and reported.
 struct SlaveThreadingConfig {
-  std::string mode = "multi";
+  ThreadingMode mode = ThreadingMode::kMulti;
   int time_slice_us = 0;
   std::vector<int> cpus;  // empty: any CPU but the master's threading.cpus (see effectiveCpus)
   int control_priority = 80;
@@ -134,7 +136,7 @@ struct VideoConfig {
   double frame_timeout_ms = 500.0;  // an incomplete frame is dropped after this long
 };
 
-// A latency sweep's grid, [sweep]: read by tele-sweep (perf/).
+// A latency sweep's grid, [sweep]: read by tele-sweep (tools/).
 struct SweepConfig {
   std::vector<std::string> grid;  // "key=v1,v2,..." per axis; "resolution=WxH,..." sets both
   double duration_s = 10.0;       // per run
@@ -152,7 +154,7 @@ struct SweepConfig {
 // motion_model.toml) and, with online, learns from every completed motion by recursive least
 // squares.
 struct SyncConfig {
-  std::string mode = "predictive";
+  SyncMode mode = SyncMode::kPredictive;
   double model_a_s_per_mm = 0.022765;
   double model_b_s = 0.457812;
   std::string model_file;     // sets model_a_s_per_mm and model_b_s when not empty (path as given,
@@ -169,7 +171,7 @@ struct SyncConfig {
 
 struct MasterConfig {
   double haptic_rate_hz = 1000.0;
-  std::string device = "scripted";  // or "pointer": mouse and keyboard, needs the window
+  MasterDevice device = MasterDevice::kScripted;  // kPointer: mouse and keyboard, needs the window
   double position_scale = 3.0;
   std::array<double, 3> device_rpy_deg{0.0, 0.0, 0.0};  // device frame in the base frame
   bool map_orientation = true;
@@ -255,6 +257,8 @@ struct Profile {
 // for the slave and the link, when the master is pinned (threading.cpus) and theirs is empty,
 // every online CPU but the master's (unless that leaves none). Empty: any CPU.
 std::vector<int> effectiveCpus(const Profile& p, const std::string& side);
+// The haptic device frame's orientation in the robot base frame (master.device_rpy_deg).
+Quat deviceInBase(const Profile& p);
 
 // Loads a profile by name (compiled in) or path (contains '/' or ends in .toml), then applies
 // `overrides` ("section.key=value"). Throws tele::ConfigError.

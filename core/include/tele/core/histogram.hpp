@@ -58,9 +58,6 @@ class Histogram {
   static int64_t bucketWidth(int index) noexcept;
 
  private:
-  static void bump(std::atomic<uint64_t>& a, uint64_t by = 1) noexcept {
-    a.store(a.load(std::memory_order_relaxed) + by, std::memory_order_relaxed);
-  }
   std::array<std::atomic<uint64_t>, kBuckets> counts_{};
   std::atomic<uint64_t> count_{0};
   std::atomic<uint64_t> underflow_{0};

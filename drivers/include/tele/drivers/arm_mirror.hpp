@@ -30,7 +30,7 @@ class MirroredArm final : public RobotArm {
     // Refuses: returns kInvalid and never moves anything. Real-time safe.
     CommandResult commandHandPose(const Pose& X_base_hand_target, int64_t now_ns) noexcept override;
     // Do nothing: the owner steps the arm. Real-time safe.
-    void update(int64_t now_ns) noexcept override;
+    DeviceStatus update(int64_t now_ns) noexcept override;
     void hold(int64_t now_ns) noexcept override;
     // Refreshes a cached copy from the mailbox and returns it; keeps the previous copy when a
     // write is in progress for the mailbox's whole retry budget. The reference stays valid and
@@ -60,7 +60,7 @@ class MirroredArm final : public RobotArm {
   // Forwards to the inner arm (no publication: the next update() publishes). Real-time safe.
   CommandResult commandHandPose(const Pose& X_base_hand_target, int64_t now_ns) noexcept override;
   // Forward to the inner arm, then publish its state for the view. Owner thread. Real-time safe.
-  void update(int64_t now_ns) noexcept override;
+  DeviceStatus update(int64_t now_ns) noexcept override;
   void hold(int64_t now_ns) noexcept override;
   // Forwards to the inner arm. Owner thread, not real-time.
   void setSpeedLimits(double max_hand_speed_m_per_s, double max_joint_speed_rad_per_s) override;

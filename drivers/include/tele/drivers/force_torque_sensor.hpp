@@ -7,6 +7,7 @@
 #include <cstdint>
 
 #include "tele/core/types.hpp"
+#include "tele/drivers/device_status.hpp"
 
 namespace tele {
 
@@ -14,6 +15,7 @@ struct FtReading {
   Wrench w_sensor;        // force (N) and torque (N·m) in the sensor frame
   int64_t sensed_ns = 0;  // when the sample was taken (this process's monotonic clock)
   bool contact = false;   // the simulation knows; hardware reports false
+  DeviceStatus status = DeviceStatus::kOk;  // not ok: no reading (the wrench is not to be used)
 };
 
 class ForceTorqueSensor {

@@ -8,12 +8,14 @@
 #include <cstdint>
 
 #include "tele/core/types.hpp"
+#include "tele/drivers/device_status.hpp"
 
 namespace tele {
 
 struct HapticSample {
-  Pose X_device_stylus;  // stylus pose in the device frame (m, unit quaternion)
-  uint32_t buttons = 0;  // tele::ButtonBits
+  Pose X_device_stylus;                     // stylus pose in the device frame (m, unit quaternion)
+  uint32_t buttons = 0;                     // tele::ButtonBits
+  DeviceStatus status = DeviceStatus::kOk;  // not ok: the pose and buttons are not to be used
 };
 
 class HapticDevice {
@@ -27,7 +29,7 @@ class HapticDevice {
   // Current stylus pose and buttons. Real-time safe.
   virtual HapticSample read(int64_t now_ns) noexcept = 0;
   // Renders `f_device_N` (device frame). Real-time safe.
-  virtual void writeForce(const Vec3& f_device_N, int64_t now_ns) noexcept = 0;
+  virtual DeviceStatus writeForce(const Vec3& f_device_N, int64_t now_ns) noexcept = 0;
   // Largest continuous force the device renders (N).
   [[nodiscard]] virtual double maxForceN() const noexcept = 0;
 };

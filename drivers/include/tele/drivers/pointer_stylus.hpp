@@ -42,7 +42,9 @@ class PointerStylus final : public HapticDevice {
 
   // ---- HapticDevice: the haptic loop ----
   HapticSample read(int64_t now_ns) noexcept override;
-  void writeForce(const Vec3& /*f_device_N*/, int64_t /*now_ns*/) noexcept override {}
+  DeviceStatus writeForce(const Vec3& /*f_device_N*/, int64_t /*now_ns*/) noexcept override {
+    return DeviceStatus::kOk;
+  }
   [[nodiscard]] double maxForceN() const noexcept override { return params_.max_force_N; }
 
  private:

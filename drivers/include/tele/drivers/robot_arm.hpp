@@ -8,6 +8,7 @@
 #include <cstdint>
 
 #include "tele/core/types.hpp"
+#include "tele/drivers/device_status.hpp"
 
 namespace tele {
 
@@ -37,8 +38,9 @@ class RobotArm {
   // kInvalid.
   virtual CommandResult commandHandPose(const Pose& X_base_hand_target,
                                         int64_t now_ns) noexcept = 0;
-  // Advances the arm to `now_ns`. Real-time safe.
-  virtual void update(int64_t now_ns) noexcept = 0;
+  // Advances the arm to `now_ns` (reads its joints). Not ok: state() is not the arm's now.
+  // Real-time safe.
+  virtual DeviceStatus update(int64_t now_ns) noexcept = 0;
   // Stops where the arm is (zero velocity). Real-time safe.
   virtual void hold(int64_t now_ns) noexcept = 0;
   // Speed limits for the motions commandHandPose() plans from now on: the hand's tool point no

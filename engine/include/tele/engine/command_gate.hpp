@@ -20,15 +20,10 @@
 #include <cstdint>
 #include <string>
 
+#include "tele/config/modes.hpp"
 #include "tele/core/types.hpp"
 
 namespace tele {
-
-enum class SyncMode : uint8_t { kOff, kBlocking, kPredictive };
-
-// "off", "blocking" or "predictive" (the profile's sync.mode); throws tele::ConfigError otherwise.
-SyncMode parseSyncMode(const std::string& s);
-const char* syncModeName(SyncMode m) noexcept;
 
 class CommandGate {
  public:

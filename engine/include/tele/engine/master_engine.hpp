@@ -40,7 +40,9 @@
 #include "tele/drivers/haptic_device.hpp"
 #include "tele/drivers/operator_view.hpp"
 #include "tele/engine/display_feed.hpp"
+#include "tele/engine/drive.hpp"
 #include "tele/engine/vr_sync.hpp"
+#include "tele/net/datagram_channel.hpp"
 #include "tele/net/wire.hpp"
 
 namespace tele {
@@ -54,21 +56,21 @@ struct MasterStatus {
   double rtt_ms = 0.0;
   double clock_offset_ms = 0.0;
   bool clock_synced = false;
-  std::string link_state;             // "connecting", "up", "down"
-  double ft_age_ms = 0.0;             // age of the newest FT sample (master clock)
-  uint64_t ft_lost = 0;               // since start
-  uint64_t reanchors = 0;             // link losses that dropped the mapping's anchor, since start
-  std::string threading;              // "single" or "multi"
-  uint64_t frames_decoded = 0;        // since start
-  double video_latency_ms_p50 = 0.0;  // capture to composed, window
-  bool camera_valid = false;          // a camera state has arrived
-  net::CameraStateMsg camera;         // the slave camera's newest state
-  VrSyncStatus sync;                  // the VR arm's synchronisation (sync.mode)
-  uint64_t commands_refused = 0;      // blocking: operator input refused while busy, since start
-  bool estop_requested = false;       // requestEStop(true) is the standing request
-  bool safety_valid = false;          // a safety state has arrived from the slave
-  bool estop_engaged = false;         // the slave's latched e-stop, as it reports it
-  uint64_t slave_safety_stops = 0;    // the slave held the arm for safety this often (wraps)
+  LinkState link_state = LinkState::kConnecting;
+  double ft_age_ms = 0.0;  // age of the newest FT sample (master clock)
+  uint64_t ft_lost = 0;    // since start
+  uint64_t reanchors = 0;  // link losses that dropped the mapping's anchor, since start
+  ThreadingMode threading = ThreadingMode::kMulti;
+  uint64_t frames_decoded = 0;           // since start
+  double video_latency_ms_p50 = 0.0;     // capture to composed, window
+  bool camera_valid = false;             // a camera state has arrived
+  net::CameraStateMsg camera;            // the slave camera's newest state
+  VrSyncStatus sync;                     // the VR arm's synchronisation (sync.mode)
+  uint64_t commands_refused = 0;         // blocking: operator input refused while busy, since start
+  bool estop_requested = false;          // requestEStop(true) is the standing request
+  bool safety_valid = false;             // a safety state has arrived from the slave
+  bool estop_engaged = false;            // the slave's latched e-stop, as it reports it
+  uint64_t slave_safety_stops = 0;       // the slave held the arm for safety this often (wraps)
   std::string slave_last_stop = "none";  // why it last did (net::safetyStopName)
 };
 
@@ -80,10 +82,17 @@ class MasterEngine {
   MasterEngine(const MasterEngine&) = delete;
   MasterEngine& operator=(const MasterEngine&) = delete;
 
-  // Opens the device, binds the socket, starts the threads. An engine runs once: start() after
-  // stop() throws tele::Error. Throws tele::Error (port in use,
-  // device refused, enforced real-time request refused). Not real-time.
-  void start();
+  // Opens the device, binds the socket, starts the threads; with Drive::kHost no haptic thread
+  // (drive.hpp): the caller's loop calls tick(). An engine runs once: start() after stop() throws
+  // tele::Error. Throws tele::Error (port in use, device refused, enforced real-time request
+  // refused). Not real-time.
+  void start(Drive drive = Drive::kOwnThread);
+  // Host-driven (start(Drive::kHost)): one haptic cycle now, on the caller's thread, at
+  // master.haptic_rate_hz; `now_ns` is nowNs() (this process's monotonic clock). One thread
+  // calls it, between start() and stop(). Returns the phase shift (ns) the phase aligner asks
+  // of the loop (master.phase_align): a host that can move its period's phase may apply it.
+  // Real-time safe in multi mode; in single mode as the single-thread tick (drive.hpp).
+  int64_t tick(int64_t now_ns) noexcept;
   // Stops and joins all threads, releases the device. Idempotent.
   void stop();
 
@@ -111,6 +120,10 @@ class MasterEngine {
   // haptic loop.
   uint32_t requestEStop(bool engage);
 
+  // Before start(): the control channel comes from `transport` (which must outlive the engine)
+  // instead of a UDP socket, e.g. a net::SimNetwork for a lockstep session on virtual time
+  // (tools/lockstep.hpp). The video channel stays on UDP. Throws tele::Error after start().
+  void setTransport(net::Transport& transport);
   // Before start(): the render stage hands camera frames to display() instead of composing them
   // headless (the operator window does this). Throws tele::Error after start().
   void enableDisplay();

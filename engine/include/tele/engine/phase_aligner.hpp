@@ -30,6 +30,8 @@
 #include <array>
 #include <cstdint>
 
+#include "tele/core/fixed_ring.hpp"
+
 namespace tele {
 
 class PhaseAligner {
@@ -68,14 +70,12 @@ class PhaseAligner {
   int64_t margin_ns_;
   bool enabled_;
   // The network delay's (arrival - sensed) median, estimated; the excesses over it of the last
-  // kSpreadWindow samples (a ring, ns, clamped) and their 99th percentile; and the ticks' phase
+  // kSpreadWindow samples (ns, clamped) and their 99th percentile; and the ticks' phase
   // against the sensing instants (deadline - sensed) summed on the unit circle this window.
   int64_t delays_seen_ = 0;
   double delay_p50_ns_ = 0.0;
-  std::array<int32_t, kSpreadWindow> excess_{};
+  FixedRing<int32_t> excess_{static_cast<size_t>(kSpreadWindow)};
   std::array<int32_t, kSpreadWindow> scratch_{};
-  int excess_count_ = 0;
-  int excess_next_ = 0;
   int64_t spread_ns_ = 0;
   int outliers_ = 0;  // consecutive samples beyond kRestartNs from the median
   uint64_t restarts_ = 0;

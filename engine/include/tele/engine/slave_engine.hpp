@@ -33,11 +33,13 @@
 #include "tele/drivers/camera.hpp"
 #include "tele/drivers/force_torque_sensor.hpp"
 #include "tele/drivers/robot_arm.hpp"
+#include "tele/engine/drive.hpp"
+#include "tele/net/datagram_channel.hpp"
 
 namespace tele {
 
 struct SlaveStatus {
-  std::string link_state;  // "connecting", "up", "down" (the master's datagrams)
+  LinkState link_state = LinkState::kConnecting;  // of the master's datagrams
   uint64_t commands_received = 0;
   uint64_t ft_samples_sent = 0;
   double force_N = 0.0;  // magnitude of the newest sensed force (tared)
@@ -51,6 +53,7 @@ struct SlaveStatus {
   bool estop_engaged = false;      // the latched e-stop
   uint64_t safety_stops = 0;       // the arm held for safety, every reason
   std::string last_stop = "none";  // why it was last held (net::safetyStopName)
+  uint64_t device_faults = 0;      // arm updates and sensor samples that reported a fault
 };
 
 class SlaveEngine {
@@ -63,11 +66,20 @@ class SlaveEngine {
   SlaveEngine(const SlaveEngine&) = delete;
   SlaveEngine& operator=(const SlaveEngine&) = delete;
 
-  // Opens the devices, binds the socket, starts the threads. Throws tele::Error. An engine runs
-  // once: start() after stop() throws.
-  void start();
+  // Opens the devices, binds the socket, starts the threads; with Drive::kHost no control thread
+  // (drive.hpp): the caller's loop calls tick(). Throws tele::Error. An engine runs once: start()
+  // after stop() throws.
+  void start(Drive drive = Drive::kOwnThread);
+  // Host-driven (start(Drive::kHost)): one control cycle now, on the caller's thread, at
+  // slave.control_rate_hz; `now_ns` is nowNs(). One thread calls it, between start() and
+  // stop(). Real-time safe in multi mode; in single mode as the single-thread tick (drive.hpp).
+  void tick(int64_t now_ns) noexcept;
   // Holds the arm, stops and joins the threads, closes the devices. Idempotent.
   void stop();
+  // Before start(): the control channel comes from `transport` (which must outlive the engine)
+  // instead of a UDP socket, e.g. a net::SimNetwork for a lockstep session on virtual time
+  // (tools/lockstep.hpp). The video channel stays on UDP. Throws tele::Error after start().
+  void setTransport(net::Transport& transport);
 
   [[nodiscard]] SlaveStatus status() const;
   // Every metric as JSON. Call after stop() (before it, the loops are still writing); while

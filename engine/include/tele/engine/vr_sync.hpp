@@ -42,10 +42,11 @@
 #include <nlohmann/json.hpp>
 #include <vector>
 
+#include "tele/arm/motion_planner.hpp"
 #include "tele/config/profile.hpp"
+#include "tele/core/fixed_ring.hpp"
 #include "tele/core/histogram.hpp"
 #include "tele/core/motion_model.hpp"
-#include "tele/drivers/motion_planner.hpp"
 #include "tele/drivers/operator_view.hpp"
 #include "tele/engine/command_gate.hpp"
 #include "tele/net/clock_sync.hpp"
@@ -56,7 +57,7 @@
 namespace tele {
 
 struct VrSyncStatus {
-  const char* mode = "off";
+  SyncMode mode = SyncMode::kOff;
   bool busy = false;                // blocking: a command is in progress
   double discrepancy_mm_p95 = 0.0;  // window since the previous status() call
   double arrival_error_ms_p95 = 0.0;
@@ -196,15 +197,11 @@ class VrSync final : public OperatorView {
   // Render-stage state.
   MotionModelRls rls_;
   MotionModel model0_;
-  std::vector<VrSentCommand> pending_;  // ring: commands not yet applied to the display
-  size_t pending_head_ = 0, pending_size_ = 0;
-  std::vector<Planned> planned_;  // by seq modulo its size
-  std::vector<Frame> frames_;     // ring of shown frames
-  size_t frame_next_ = 0, frame_count_ = 0;
-  std::vector<RealSample> real_;  // ring of the real arm's hand positions
-  size_t real_next_ = 0, real_count_ = 0;
-  std::vector<int64_t> misop_pending_;  // ring of new-command times awaiting the real arm's pose
-  size_t misop_head_ = 0, misop_size_ = 0;
+  FixedRing<VrSentCommand> pending_;  // commands not yet applied to the display
+  std::vector<Planned> planned_;      // by seq modulo its size
+  FixedRing<Frame> frames_;           // the shown frames
+  FixedRing<RealSample> real_;        // the real arm's hand positions
+  FixedRing<int64_t> misop_pending_;  // new-command times awaiting the real arm's pose
   std::array<Arrival, 64> arrivals_{};
   size_t arrivals_size_ = 0;
   std::vector<MotionRecord> motions_;  // capacity reserved; appended while there is room

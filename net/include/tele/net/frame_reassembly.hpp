@@ -57,6 +57,7 @@
 #include <span>
 #include <vector>
 
+#include "tele/core/fixed_ring.hpp"
 #include "tele/net/wire.hpp"
 
 namespace tele::net {
@@ -140,7 +141,7 @@ class FrameReassembler {
   [[nodiscard]] size_t slotCount() const noexcept { return slots_.size(); }
   [[nodiscard]] size_t maxFrameBytes() const noexcept { return max_frame_bytes_; }
   [[nodiscard]] int64_t timeoutNs() const noexcept { return timeout_ns_; }
-  [[nodiscard]] size_t historySize() const noexcept { return history_.size(); }
+  [[nodiscard]] size_t historySize() const noexcept { return history_.capacity(); }
 
  private:
   enum class SlotState : uint8_t { kFree, kFilling, kCompleted };
@@ -166,7 +167,6 @@ class FrameReassembler {
   struct Retired {
     uint32_t frame_id = 0;
     Fate fate = Fate::kGivenUp;
-    bool valid = false;
   };
 
   Result store(Slot& s, const VideoFragmentMsg& f, int64_t arrival_ns) noexcept;
@@ -180,8 +180,7 @@ class FrameReassembler {
   int64_t timeout_ns_;
   std::vector<uint8_t> storage_;
   std::vector<Slot> slots_;
-  std::vector<Retired> history_;  // ring of the ids of the last frames completed or given up
-  size_t history_next_ = 0;
+  FixedRing<Retired> history_;  // the ids of the last frames completed or given up
   bool have_newest_ = false;
   uint32_t newest_completed_ = 0;
   bool has_completed_ = false;

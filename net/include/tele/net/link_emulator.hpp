@@ -15,7 +15,6 @@
 
 #include <array>
 #include <asio/io_context.hpp>
-#include <asio/steady_timer.hpp>
 #include <cstdint>
 #include <deque>
 #include <memory>
@@ -24,6 +23,7 @@
 #include <random>
 #include <string>
 #include <vector>
+#include "tele/net/timer.hpp"
 
 #include "tele/core/histogram.hpp"
 #include "tele/net/udp_channel.hpp"
@@ -70,6 +70,8 @@ class LinkShaper {
   // Scheduled delay (release minus arrival) of every copy, ns.
   [[nodiscard]] const Histogram& scheduledDelayNs() const noexcept { return delay_ns_; }
   [[nodiscard]] const LinkDirectionParams& params() const noexcept { return p_; }
+  // {"config": the parameters, the counts, "scheduled_delay_ms"}.
+  [[nodiscard]] nlohmann::json json() const;
 
  private:
   int64_t bottleneckDeparture(int64_t arrival_ns, size_t bytes);
@@ -159,7 +161,7 @@ class LinkRelay {
 
   LinkRelayConfig cfg_;
   asio::io_context io_;
-  asio::steady_timer timer_;
+  Timer timer_;
   std::vector<Channel> channels_;
   LinkShaper to_slave_;
   LinkShaper to_master_;

@@ -19,39 +19,18 @@
 #include <array>
 #include <asio/io_context.hpp>
 #include <asio/ip/udp.hpp>
-#include <asio/steady_timer.hpp>
 #include <atomic>
 #include <cstdint>
 #include <functional>
 #include <span>
 #include <string>
+#include "tele/net/datagram_channel.hpp"
+#include "tele/net/timer.hpp"
 
 namespace tele::net {
 
-class SecureSession;
-
-// An IPv4/IPv6 socket address that can live in a Mailbox (trivially copyable).
-struct PeerAddress {
-  sockaddr_storage addr{};
-  socklen_t len = 0;
-
-  [[nodiscard]] bool valid() const noexcept { return len > 0; }
-  [[nodiscard]] bool operator==(const PeerAddress& o) const noexcept;
-  // Same IP address (any port). Real-time safe.
-  [[nodiscard]] bool sameHost(const PeerAddress& o) const noexcept;
-  [[nodiscard]] std::string toString() const;
-  static PeerAddress fromEndpoint(const asio::ip::udp::endpoint& ep) noexcept;
-  [[nodiscard]] asio::ip::udp::endpoint toEndpoint() const noexcept;
-};
-
-// Resolves host:port (numeric or name) to an address. Throws tele::NetworkError naming `what`.
-PeerAddress resolvePeer(const std::string& host, uint16_t port, const std::string& what);
-
-class UdpChannel {
+class UdpChannel final : public DatagramChannel {
  public:
-  using Handler =
-      std::function<void(std::span<const uint8_t> datagram, const PeerAddress& from, int64_t t_ns)>;
-
   // Binds to host:port (port 0: any free port). Throws tele::NetworkError naming `what` and the
   // address when the socket cannot be opened or bound.
   UdpChannel(asio::io_context& io, const std::string& host, uint16_t port, std::string what);
@@ -60,20 +39,20 @@ class UdpChannel {
   // received is opened, and only authentic, fresh tele datagrams reach the handler; handshake
   // replies go back to their sender. With `initiate_to` (the initiator's peer) a Hello goes
   // there whenever one is due (checked every 10 ms). `session` must outlive the channel.
-  void secure(SecureSession& session, const PeerAddress& initiate_to = {});
+  void secure(SecureSession& session, const PeerAddress& initiate_to = {}) override;
 
   // Starts the receive loop; `handler` runs on the io_context's thread.
-  void startReceiving(Handler handler);
+  void startReceiving(Handler handler) override;
   // Cancels the receive loop and closes the socket. Not real-time.
-  void close();
+  void close() override;
 
   // Sends one datagram without blocking, sealed when the channel is secure. False when the
   // kernel refused it (buffer full, no route; counted in sendFailures()) or, secure, while no
   // session is established (counted by the session). Real-time safe; safe from any thread.
-  bool sendTo(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept;
+  bool sendTo(std::span<const uint8_t> datagram, const PeerAddress& to) noexcept override;
 
-  [[nodiscard]] uint16_t localPort() const;
-  [[nodiscard]] uint64_t sendFailures() const noexcept {
+  [[nodiscard]] uint16_t localPort() const override;
+  [[nodiscard]] uint64_t sendFailures() const noexcept override {
     return send_failures_.load(std::memory_order_relaxed);
   }
   [[nodiscard]] const std::string& what() const noexcept { return what_; }
@@ -91,7 +70,7 @@ class UdpChannel {
   Handler handler_;
   SecureSession* session_ = nullptr;
   PeerAddress initiate_to_;
-  asio::steady_timer hello_timer_;
+  Timer hello_timer_;
   std::array<uint8_t, 65536> opened_{};
   std::atomic<uint64_t> send_failures_{0};
 };

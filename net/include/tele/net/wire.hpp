@@ -433,6 +433,7 @@ enum class SafetyStop : uint8_t {
   kHandSpeed = 4,   // the hand moved faster than safety.max_hand_speed_m_per_s
   kJointSpeed = 5,  // a joint moved faster than safety.max_joint_speed_rad_per_s
   kContact = 6,     // the contact force passed safety.contact_stop_N
+  kDevice = 7,      // the arm or the force-torque sensor reported a fault
 };
 
 // The slave's safety state, slave -> master on the control socket, with every heartbeat and at
@@ -450,18 +451,18 @@ struct SafetyStateMsg {
 
   template <class Io, class Self>
   static void fields(Io& io, Self& m) {
-    io.flag(m.estop_engaged);                                              //  0  1
-    io.enumeration(m.last_stop, SafetyStop::kNone, SafetyStop::kContact);  //  1  1
-    io.flag(m.resume_guard);                                               //  2  1
-    io.reserved(1);                                                        //  3  1
-    io.u32(m.last_estop_id);                                               //  4  4
-    io.u32(m.stops);                                                       //  8  4
-    io.u32(m.refused);                                                     // 12  4
+    io.flag(m.estop_engaged);                                             //  0  1
+    io.enumeration(m.last_stop, SafetyStop::kNone, SafetyStop::kDevice);  //  1  1
+    io.flag(m.resume_guard);                                              //  2  1
+    io.reserved(1);                                                       //  3  1
+    io.u32(m.last_estop_id);                                              //  4  4
+    io.u32(m.stops);                                                      //  8  4
+    io.u32(m.refused);                                                    // 12  4
   }
 };
 
 // Stable snake_case name of a safety stop reason, as used in metrics ("none", "watchdog",
-// "estop", "workspace", "hand_speed", "joint_speed", "contact"). Real-time safe.
+// "estop", "workspace", "hand_speed", "joint_speed", "contact", "device"). Real-time safe.
 const char* safetyStopName(SafetyStop s) noexcept;
 
 // New alternatives are appended, so that the index of each existing one stays.

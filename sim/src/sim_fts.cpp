@@ -1,0 +1,56 @@
+#include "tele/sim/sim_fts.hpp"
+
+#include <algorithm>
+
+namespace tele {
+
+SimFts::SimFts(const RobotArm& arm, const WorkCell& cell, const SimFtsParams& params)
+    : arm_(arm), cell_(cell), params_(params), rng_(params.seed) {}
+
+// Real-time safe: no allocation (the contact query walks the cell's boxes in place).
+FtReading SimFts::sample(int64_t now_ns) noexcept {
+  const ArmState& s = arm_.state();
+  FtReading out;
+  out.sensed_ns = now_ns;
+
+  // Contact force on the hand (base frame) and its torque about the sensor origin.
+  Vec3 f_hand_base = Vec3::Zero();
+  Vec3 tau_sensor_base = Vec3::Zero();
+  Contact c;
+  if (sphereContact(cell_, s.X_base_hand.p, params_.tip_radius_m, c)) {
+    out.contact = true;
+    const Vec3& n = c.normal_base;
+    // Normal: spring-damper on the penetration (its rate is minus the velocity along n), never
+    // pulling the hand into the surface.
+    const double v_n = s.v_hand_base.dot(n);
+    const double fn_N =
+        std::max(0.0, params_.stiffness_N_per_m * c.penetration_m - params_.damping_Ns_per_m * v_n);
+    // Tangential: viscous (same coefficient as the normal damping) against the sliding
+    // velocity, bounded by the Coulomb cone friction * |Fn|.
+    const Vec3 v_t = s.v_hand_base - v_n * n;
+    Vec3 ft_N = -params_.damping_Ns_per_m * v_t;
+    const double ft_max_N = params_.friction * fn_N;
+    const double ft_norm = ft_N.norm();
+    if (ft_norm > ft_max_N) ft_N *= ft_norm > 0.0 ? ft_max_N / ft_norm : 0.0;
+    f_hand_base = fn_N * n + ft_N;
+    // The force acts at the contact point, so it has a lever arm about the sensor origin.
+    tau_sensor_base = (c.point_base - s.X_base_sensor.p).cross(f_hand_base);
+  }
+
+  // Express in the sensor frame, as the strain gauges see it.
+  const Mat3 R_sensor_base = s.X_base_sensor.q.normalized().toRotationMatrix().transpose();
+  true_.force_N = R_sensor_base * f_hand_base;
+  true_.torque_Nm = R_sensor_base * tau_sensor_base;
+
+  // Bias and white noise of the gauges (always drawn, so the noise sequence is deterministic).
+  for (int i = 0; i < 3; ++i) {
+    out.w_sensor.force_N[i] = true_.force_N[i] + params_.bias_N[i] + params_.noise_N * gauss_(rng_);
+  }
+  for (int i = 0; i < 3; ++i) {
+    out.w_sensor.torque_Nm[i] =
+        true_.torque_Nm[i] + params_.bias_Nm[i] + params_.noise_Nm * gauss_(rng_);
+  }
+  return out;
+}
+
+}  // namespace tele

@@ -1,0 +1,97 @@
+#include "tele/tools/lockstep.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "tele/core/clock.hpp"
+#include "tele/core/error.hpp"
+#include "tele/engine/master_engine.hpp"
+#include "tele/engine/slave_engine.hpp"
+#include "tele/net/sim_network.hpp"
+#include "tele/sim/sim_setup.hpp"
+
+namespace tele {
+
+Profile lockstepProfile(const Profile& p) {
+  Profile q = p;
+  q.threading.mode = ThreadingMode::kSingle;
+  q.slave.threading.mode = ThreadingMode::kSingle;
+  q.video.enabled = false;
+  q.security.insecure = true;
+  // The in-process network is the link: the master talks to the slave's address directly.
+  q.link.enabled = false;
+  q.realtime.lock_memory = false;
+  q.realtime.cpu_dma_latency_us = -1;
+  return q;
+}
+
+LockstepResult runLockstep(const Profile& profile, const LockstepOptions& o) {
+  if (!(o.duration_s > 0.0)) throw ConfigError("a lockstep session needs a positive duration");
+  const Profile p = lockstepProfile(profile);
+  // With the link emulator off in the profile, the link is a wire: no delay, nothing lost.
+  net::LinkDirectionParams wire;
+  wire.delay_ms = 0.0;
+  const net::LinkDirectionParams& to_slave = profile.link.enabled ? p.link.to_slave : wire;
+  const net::LinkDirectionParams& to_master = profile.link.enabled ? p.link.to_master : wire;
+
+  const int64_t wall0 = monotonicNs();
+  VirtualClock clock(o.start_ns);
+  ScopedVirtualClock use(clock);
+  net::SimNetwork network(to_slave, to_master, p.net.slave_control_port, p.link.seed,
+                          p.link.control_priority);
+
+  SimSlaveDevices slave_devices(p);
+  SlaveEngine slave(p, slave_devices.mirrored, slave_devices.fts);
+  slave.setTransport(network);
+  slave.start(Drive::kHost);
+  SimMasterDevices master_devices(p);
+  MasterEngine master(p, master_devices.op);
+  master_devices.op.watch(&master.operatorView());
+  master.setTransport(network);
+  master.start(Drive::kHost);
+
+  const auto period = [](double hz) { return static_cast<int64_t>(std::llround(1e9 / hz)); };
+  const int64_t master_period = period(p.master.haptic_rate_hz);
+  const int64_t slave_period = period(p.slave.control_rate_hz);
+  const int64_t end = o.start_ns + sToNs(o.duration_s);
+  int64_t next_master = o.start_ns;
+  int64_t next_slave = o.start_ns + msToNs(o.slave_phase_ms);
+  uint64_t events = 0;
+  for (;;) {
+    const int64_t t = std::min({next_master, next_slave, network.nextReleaseNs()});
+    if (t >= end) break;
+    clock.set(t);
+    events += network.deliverDue(t);
+    if (next_slave <= t) {
+      slave.tick(t);
+      next_slave += slave_period;
+      ++events;
+    }
+    if (next_master <= t) {
+      next_master += master_period + master.tick(t);
+      ++events;
+    }
+  }
+  clock.set(end);
+  master.stop();
+  slave.stop();
+
+  LockstepResult r;
+  r.master = master.metrics();
+  r.slave = slave.metrics();
+  r.network = network.metrics();
+  r.wall_s = nsToS(monotonicNs() - wall0);
+  r.events = events;
+  const nlohmann::json info = {{"virtual_s", o.duration_s},
+                               {"wall_s", r.wall_s},
+                               {"speedup", r.wall_s > 0 ? o.duration_s / r.wall_s : 0.0},
+                               {"events", events},
+                               {"threading", "single"},
+                               {"video", false},
+                               {"security", "insecure"}};
+  r.master["lockstep"] = info;
+  r.slave["lockstep"] = info;
+  return r;
+}
+
+}  // namespace tele
