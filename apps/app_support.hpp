@@ -1,6 +1,8 @@
 // Shared plumbing of the tele executables: the wait-for-stop loop and summary formatting.
 #pragma once
 
+#include <unistd.h>
+
 #include <CLI/CLI.hpp>
 #include <cmath>
 #include <cstdlib>
@@ -107,6 +109,12 @@ inline void addWindowOptions(CLI::App& app, WindowArgs& w) {
           },
           ""))
       ->capture_default_str();
+}
+
+// Whether this process may read its terminal: stdin is one and we are its foreground (a
+// background job reading it would be stopped by SIGTTIN).
+inline bool terminalIsOurs() {
+  return isatty(STDIN_FILENO) == 1 && tcgetpgrp(STDIN_FILENO) == getpgrp();
 }
 
 inline std::string fixed(double v, int decimals = 2) {

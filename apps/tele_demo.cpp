@@ -2,6 +2,7 @@
 // processes on loopback with one profile, shows the master's live status, stops them cleanly
 // after --duration seconds (or when the operator window, --gui, is closed) and prints a summary
 // from their metrics files.
+#include <poll.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -34,15 +35,34 @@ std::string tail(const std::string& path, size_t lines) {
 }
 
 // One side as a child: stdout piped back to tele-demo line by line (the ready and status lines),
-// stderr appended to its log, stdin tele-demo's own. A process group of its own, so that a Ctrl-C
-// in the terminal reaches only tele-demo, which then stops the sides in order.
-std::unique_ptr<tele::Process> startSide(std::vector<std::string> argv, const std::string& log) {
+// stderr appended to its log, stdin from /dev/null or (`input`) a pipe tele-demo writes. A
+// process group of its own, so that a Ctrl-C in the terminal reaches only tele-demo, which then
+// stops the sides in order; so the side cannot read the terminal itself (it is not its
+// foreground), and tele-demo passes the master what is typed there (forwardInput).
+std::unique_ptr<tele::Process> startSide(std::vector<std::string> argv, const std::string& log,
+                                         bool input = false) {
   tele::SpawnOptions o;
   o.out = tele::Output::pipe();
   o.err = tele::Output::file(log, /*append=*/true);
-  o.null_stdin = false;
+  o.stdin_pipe = input;
   o.own_process_group = true;
   return std::make_unique<tele::Process>(std::move(argv), o);
+}
+
+// Passes what has arrived on tele-demo's stdin (the terminal in the foreground, or a pipe) to
+// the master's, without blocking; at the end of the input, closes the master's. False from then.
+bool forwardInput(tele::Process& master) {
+  const bool tty = isatty(STDIN_FILENO) == 1;
+  if (tty && !tele::app::terminalIsOurs()) return true;  // a background job: not now
+  pollfd fd{STDIN_FILENO, POLLIN, 0};
+  if (poll(&fd, 1, 0) <= 0) return true;
+  char buf[512];
+  const ssize_t n = read(STDIN_FILENO, buf, sizeof buf);
+  if (n <= 0 || !master.writeInput({buf, static_cast<size_t>(n)})) {
+    master.closeInput();
+    return false;
+  }
+  return true;
 }
 
 // Waits for the child's "ready" line; throws with its log when it exits or times out.
@@ -143,8 +163,13 @@ int main(int argc, char** argv) {
     }
     std::vector<std::string> master_extra = {"--status", "1"};
     for (const auto& a : window.argv()) master_extra.push_back(a);
-    auto master = startSide(argvFor("tele-master", "master", master_extra), logOf("master"));
+    master_extra.push_back("--stdin-commands");
+    auto master = startSide(argvFor("tele-master", "master", master_extra), logOf("master"), true);
     waitReady(*master, logOf("master"), master_out);
+    bool forwarding = true;
+    if (tele::app::terminalIsOurs()) {
+      std::cout << "tele-demo: type e and Enter for the e-stop, c to clear it" << std::endl;
+    }
 
     // Live status from the master; any side that dies ends the demo.
     const bool tty = isatty(STDOUT_FILENO) != 0;
@@ -169,6 +194,7 @@ int main(int argc, char** argv) {
     while (tele::nowNs() < t_end && !stop.wait(0.0)) {
       master->waitOutput(std::min(0.2, tele::nsToS(t_end - tele::nowNs())));
       relay();
+      if (forwarding) forwarding = forwardInput(*master);
       bool closed = false;
       for (auto* c : {slave.get(), link.get(), master.get()}) {
         if (!c || c->running()) continue;

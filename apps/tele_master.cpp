@@ -23,12 +23,6 @@
 
 namespace {
 
-// Whether this process may read its terminal: stdin is one and we are its foreground (a
-// background job reading it would be stopped by SIGTTIN).
-bool terminalIsOurs() {
-  return isatty(STDIN_FILENO) == 1 && tcgetpgrp(STDIN_FILENO) == getpgrp();
-}
-
 // Reads commands, one per line, from stdin until `stop` or end of input: "e" engages the slave's
 // e-stop and "c" clears it (tele::MasterEngine::requestEStop); with `camera`, camera commands
 // (tele/engine/camera_command.hpp) go to the slave's camera. read(2) after poll(2) never
@@ -40,7 +34,7 @@ void readCommands(tele::MasterEngine& engine, const std::stop_token& stop, bool 
   while (!stop.stop_requested()) {
     pollfd fd{STDIN_FILENO, POLLIN, 0};
     if (poll(&fd, 1, 200) <= 0) continue;
-    if (tty && !terminalIsOurs()) {
+    if (tty && !tele::app::terminalIsOurs()) {
       // Moved to the background meanwhile: the input waits for the foreground.
       std::this_thread::sleep_for(std::chrono::milliseconds(200));
       continue;
@@ -166,9 +160,13 @@ int main(int argc, char** argv) {
   app.add_flag("--camera-stdin", camera_stdin,
                "Read camera commands from stdin, one per line: zoom N, fov DEG, pan N, tilt N, "
                "look PAN TILT, home, follow on|off (also e and c, below)");
+  bool stdin_commands = false;
+  app.add_flag("--stdin-commands", stdin_commands,
+               "Read the e-stop commands (e, c) from stdin whatever it is, a pipe too (tele-demo "
+               "passes its terminal's lines on this way)");
   app.footer(
-      "With stdin a terminal (or --camera-stdin), a line \"e\" engages the slave's e-stop and "
-      "\"c\" clears it.");
+      "With stdin a terminal (or --camera-stdin, --stdin-commands), a line \"e\" engages the "
+      "slave's e-stop and \"c\" clears it.");
   return tele::runMain(argc, argv, app, [&] {
     const tele::Profile p = args.load();
     if (args.print_profile) {
@@ -197,9 +195,11 @@ int main(int argc, char** argv) {
     std::cout << "tele-master: ready, control port " << engine.controlPort() << std::endl;
     // Asked to stop and joined on every way out of this scope.
     std::jthread reader;
-    if (camera_stdin || terminalIsOurs()) {
+    if (camera_stdin || stdin_commands || tele::app::terminalIsOurs()) {
       reader = std::jthread([&](std::stop_token st) { readCommands(engine, st, camera_stdin); });
-      if (!camera_stdin) std::cout << "tele-master: type e (e-stop) or c (clear)" << std::endl;
+      if (!camera_stdin && !stdin_commands) {
+        std::cout << "tele-master: type e (e-stop) or c (clear)" << std::endl;
+      }
     }
     using tele::app::fixed;
     bool ok = true;

@@ -172,7 +172,17 @@ Process::Process(std::vector<std::string> argv, const SpawnOptions& options) {
   // The descriptors the child gets are opened here, close-on-exec, and duplicated onto 0, 1 and
   // 2 in the child only; the parent closes its copies once the child has started.
   SpawnSetup setup;
-  if (options.null_stdin) {
+  Fd in_read;
+  Fd in_write;
+  if (options.stdin_pipe) {
+    int fds[2];
+    if (::pipe2(fds, O_CLOEXEC) != 0) {
+      throw Error("cannot start " + program + ": no pipe for its stdin: " + std::strerror(errno));
+    }
+    in_read.reset(fds[0]);
+    in_write.reset(fds[1]);
+    posix_spawn_file_actions_adddup2(&setup.actions, in_read.get(), STDIN_FILENO);
+  } else if (options.null_stdin) {
     posix_spawn_file_actions_addopen(&setup.actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
   }
   // Stdout first: stderr's Output::toStdout() copies what stdout has become (actions run in order).
@@ -224,6 +234,7 @@ Process::Process(std::vector<std::string> argv, const SpawnOptions& options) {
     ::fcntl(pipe_read.get(), F_SETFL, ::fcntl(pipe_read.get(), F_GETFL) | O_NONBLOCK);
     out_fd_ = pipe_read.release();
   }
+  in_fd_ = in_write.release();
 }
 
 Process::~Process() {
@@ -233,6 +244,7 @@ Process::~Process() {
   } catch (const Error&) {
   }
   if (out_fd_ >= 0) ::close(out_fd_);
+  closeInput();
 }
 
 void Process::reap(int wstatus) {
@@ -368,6 +380,38 @@ CommandResult runCommand(const std::vector<std::string>& argv, double timeout_s,
   r.status = p.stop(SIGTERM, kCommandStopGrace_s);
   r.output += p.readOutput();
   return r;
+}
+
+bool Process::writeInput(std::string_view text) {
+  if (in_fd_ < 0) throw Error(name_ + ": writeInput needs SpawnOptions::stdin_pipe");
+  // SIGPIPE blocked on this thread while writing: a child that closed its stdin is a false here,
+  // and the signal it raised is taken back before it is unblocked.
+  sigset_t pipe_set;
+  sigset_t old;
+  sigemptyset(&pipe_set);
+  sigaddset(&pipe_set, SIGPIPE);
+  pthread_sigmask(SIG_BLOCK, &pipe_set, &old);
+  bool ok = true;
+  while (!text.empty()) {
+    const ssize_t n = ::write(in_fd_, text.data(), text.size());
+    if (n < 0 && errno == EINTR) continue;
+    if (n < 0) {
+      if (errno == EPIPE) {
+        const timespec zero{};
+        (void)sigtimedwait(&pipe_set, nullptr, &zero);
+      }
+      ok = false;
+      break;
+    }
+    text.remove_prefix(static_cast<size_t>(n));
+  }
+  pthread_sigmask(SIG_SETMASK, &old, nullptr);
+  return ok;
+}
+
+void Process::closeInput() noexcept {
+  if (in_fd_ >= 0) ::close(in_fd_);
+  in_fd_ = -1;
 }
 
 }  // namespace tele

@@ -217,6 +217,31 @@ TEST_CASE("foreign and malformed datagrams on the ports are counted, nothing cra
   CHECK(s["commands_refused"]["invalid"] == 0);
 }
 
+TEST_CASE("a line e typed to tele-demo reaches its master and engages the slave's e-stop") {
+  const std::string dir = (fs::temp_directory_path() / "tele_it_demo_estop").string();
+  fs::remove_all(dir);
+  const std::string out = dir + ".out";
+  tele::SpawnOptions o;
+  o.out = tele::Output::file(out);
+  o.err = tele::Output::toStdout();
+  o.stdin_pipe = true;  // what the operator types (the master cannot read the terminal itself)
+  tele::Process demo(demoCommand(dir, 5.0, freePort(), freePort(), 6.0), o);
+  const bool running =
+      waitFor([&] { return readText(out).find("| FT delay p50") != std::string::npos; }, 120.0);
+  CHECK(demo.writeInput("e\n"));
+  const std::optional<ExitStatus> st = demo.wait(tele::test::kCommandTimeout_s);
+  INFO(readText(out));
+  REQUIRE(running);
+  REQUIRE(st);
+  REQUIRE(*st == ExitStatus::exited(0));
+  const auto m = tele::readJsonFile(dir + "/master.json");
+  const auto s = tele::readJsonFile(dir + "/slave.json");
+  CHECK(m["safety"]["estop_requests"] == 1);
+  CHECK(m["safety"]["estop_engaged"] == true);
+  CHECK(s["safety"]["estop_engaged"] == true);
+  CHECK(readText(out).find("E-STOP ENGAGED") != std::string::npos);
+}
+
 TEST_CASE("bad configuration and command-line values stop start-up with one clear line") {
   struct Case {
     std::string args;

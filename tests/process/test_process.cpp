@@ -252,3 +252,31 @@ TEST_CASE("what cannot start is a clear error naming the program") {
   CHECK(no_pipe.wait() == ExitStatus::exited(0));
   CHECK(no_pipe.name() == "true");
 }
+
+TEST_CASE("a child's stdin can be a pipe the parent writes, and closes") {
+  SpawnOptions o;
+  o.out = Output::pipe();
+  o.stdin_pipe = true;
+  Process p({"cat"}, o);
+  CHECK(p.writeInput("hello\n"));
+  CHECK(p.writeInput("world\n"));
+  p.closeInput();  // cat reads the end of its input and ends
+  std::string out;
+  while (!p.outputClosed()) {
+    p.waitOutput(kTimeout_s);
+    out += p.readOutput();
+  }
+  CHECK(out == "hello\nworld\n");
+  CHECK(p.wait() == ExitStatus::exited(0));
+}
+
+TEST_CASE("writing to a child that closed its stdin is a false, not a SIGPIPE") {
+  SpawnOptions o;
+  o.stdin_pipe = true;
+  Process p({"/bin/sh", "-c", "exec 0<&-; sleep 0.1"}, o);
+  // The child closes its only copy; the write then finds no reader.
+  CHECK(p.wait() == ExitStatus::exited(0));
+  CHECK_FALSE(p.writeInput("e\n"));
+  Process q({"true"});
+  CHECK_THROWS_AS((void)q.writeInput("x"), tele::Error);
+}

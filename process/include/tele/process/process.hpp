@@ -26,6 +26,7 @@
 #include <iosfwd>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <utility>
 #include <vector>
 
@@ -78,9 +79,10 @@ struct EnvChanges {
 };
 
 struct SpawnOptions {
-  Output out;              // stdout
-  Output err;              // stderr
-  bool null_stdin = true;  // stdin from /dev/null; false: the parent's stdin
+  Output out;               // stdout
+  Output err;               // stderr
+  bool null_stdin = true;   // stdin from /dev/null; false: the parent's stdin
+  bool stdin_pipe = false;  // stdin a pipe the parent writes (Process::writeInput()); wins
   EnvChanges env;
   // A process group of its own (its pid), so that the terminal's Ctrl-C reaches only the parent,
   // which then stops its children in the order it chooses (tele-demo).
@@ -136,6 +138,12 @@ class Process {
   // True once the output has ended: the child, and any process it passed the pipe to, closed it.
   [[nodiscard]] bool outputClosed() const noexcept { return output_closed_; }
 
+  // With stdin_pipe: writes `text` to the child's stdin, whole. False when the child closed it
+  // (or ended), without a SIGPIPE for the caller; throws tele::Error without stdin_pipe.
+  bool writeInput(std::string_view text);
+  // With stdin_pipe: closes the child's stdin (it reads the end of its input). Idempotent.
+  void closeInput() noexcept;
+
  private:
   void checkPipe(const char* what) const;
   void reap(int wstatus);
@@ -143,6 +151,7 @@ class Process {
   std::string name_;
   pid_t pid_ = -1;
   int out_fd_ = -1;  // the read end of the stdout pipe, non-blocking
+  int in_fd_ = -1;   // the write end of the stdin pipe
   bool output_closed_ = false;
   std::string partial_line_;
   std::optional<ExitStatus> status_;
