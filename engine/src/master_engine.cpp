@@ -213,7 +213,9 @@ int64_t MasterEngine::tick(int64_t now_ns) noexcept {
   if (!m.host_driven || !m.started) return 0;
   // The host's thread is the haptic thread for this cycle: a real-time section, as tele's own.
   setRealtimeSection(true);
-  const int64_t shift = m.cycle(TickInfo{now_ns, now_ns, m.host_ticks++});
+  const uint64_t index = m.host_ticks.load(std::memory_order_relaxed);
+  const int64_t shift = m.cycle(TickInfo{now_ns, now_ns, index});
+  m.host_ticks.store(index + 1, std::memory_order_relaxed);
   setRealtimeSection(false);
   return shift;
 }

@@ -73,7 +73,7 @@ struct MasterEngine::Impl {
   std::atomic<uint64_t> commands_gated{0};
   std::atomic<uint64_t> commands_refused{0};
   std::atomic<uint64_t> gate_timeouts{0};
-  uint64_t host_ticks = 0;  // the host's thread, when host-driven
+  std::atomic<uint64_t> host_ticks{0};  // written by the host's thread, when host-driven
 
   // Video path (video.enabled): in multi mode on its own receive, decode and render threads.
   // video_io first: the video stage's socket and timer must go before their io_context.

@@ -1,7 +1,6 @@
-// The master's metrics builder: status() for the live line (any time, one thread at a time),
-// metrics() for master.json (after stop(): the video stage's reassembly counts and the VR sync's
-// motion records are their threads' own until then). The haptic loop's and the link's parts are
-// read through their any-thread accessors (atomics, histograms, mailboxes).
+// The master's metrics builder: status() for the live line (one thread at a time), metrics() for
+// master.json (any thread, while the engine runs too). Both read the components only through
+// their any-thread accessors: atomics, histograms, mailboxes and VrSync's append-only records.
 #include "master_impl.hpp"
 #include "tele/core/metrics_json.hpp"
 #include "tele/core/version.hpp"
@@ -141,7 +140,7 @@ nlohmann::json MasterEngine::metrics() const {
   if (m.render) {
     j["render_wake_latency_us"] = histogramJson(m.render->wakeLatencyNs().snapshot(), 1e3);
   }
-  if (m.host_driven) j["haptic_ticks"] = m.host_ticks;
+  if (m.host_driven) j["haptic_ticks"] = m.host_ticks.load();
   if (m.haptic) {
     j["haptic_wake_latency_us"] = histogramJson(m.haptic->wakeLatencyNs().snapshot(), 1e3);
     j["haptic_ticks"] = m.haptic->ticks();

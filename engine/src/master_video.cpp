@@ -106,6 +106,13 @@ void MasterVideo::onDatagram(std::span<const uint8_t> d, const net::PeerAddress&
     onFrame(*reasm_.completed());
     reasm_.release();
   }
+  reasm_counters_.write(reasm_.counters());
+}
+
+net::ReassemblyCounters MasterVideo::reassemblyCounters() const noexcept {
+  net::ReassemblyCounters c;
+  (void)reasm_counters_.read(c);
+  return c;
 }
 
 // A complete frame is copied into a free JPEG slot and queued for the decoder; without a free
@@ -274,14 +281,14 @@ double MasterVideo::jpegBytesMean() const noexcept {
 }
 
 uint64_t MasterVideo::framesDropped() const {
-  const net::ReassemblyCounters& c = reasm_.counters();
+  const net::ReassemblyCounters c = reassemblyCounters();
   return c.frames_dropped + c.frames_too_large + c.frames_stale + no_slot_.load() +
          superseded_queued_.load() + no_frame_.load() + decode_failed_.load() +
          superseded_decoded_.load() + (display_ ? display_->superseded() : 0);
 }
 
 nlohmann::json MasterVideo::metrics() const {
-  const net::ReassemblyCounters& c = reasm_.counters();
+  const net::ReassemblyCounters c = reassemblyCounters();
   const double raw = static_cast<double>(p_.video.width) * p_.video.height * 3.0;
   const double mean = jpegBytesMean();
   nlohmann::json rejected = nlohmann::json::object();

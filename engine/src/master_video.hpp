@@ -78,10 +78,12 @@ class MasterVideo {
   [[nodiscard]] uint64_t framesComposed() const noexcept { return frames_composed_.load(); }
   [[nodiscard]] const Histogram& latencyNs() const noexcept { return latency_ns_; }
   [[nodiscard]] const Compositor& compositor() const noexcept { return compositor_; }
-  // Every video metric. After the stages have stopped.
+  // Every video metric. Any thread (atomics, histograms, the reassembler's published counts).
   [[nodiscard]] nlohmann::json metrics() const;
   // Frames that reached the master but were never composed, all reasons.
   [[nodiscard]] uint64_t framesDropped() const;
+  // The reassembler's counts as of its latest fragment. Any thread.
+  [[nodiscard]] net::ReassemblyCounters reassemblyCounters() const noexcept;
   [[nodiscard]] double jpegBytesMean() const noexcept;
 
  private:
@@ -108,6 +110,7 @@ class MasterVideo {
   std::unique_ptr<net::Timer> hello_timer_;
   net::PeerAddress peer_;
   net::FrameReassembler reasm_;
+  Mailbox<net::ReassemblyCounters> reasm_counters_;  // reasm_'s counts, for any thread
   net::RejectCounters rejects_;
   uint32_t hello_seq_ = 0;
   std::atomic<uint64_t> unexpected_peer_{0};

@@ -94,7 +94,7 @@ struct SlaveEngine::Impl {
   std::unique_ptr<PeriodicThread> control_thread;  // null when host-driven
   std::unique_ptr<PeriodicThread> camera_thread;
   bool host_driven = false;
-  uint64_t host_ticks = 0;  // the host's thread
+  std::atomic<uint64_t> host_ticks{0};  // written by the host's thread
   int64_t frame_period_ns = 0;
   int64_t next_frame_ns = 0;  // single mode: the camera's next frame
   detail::ProcessHold hold;
@@ -209,7 +209,9 @@ void SlaveEngine::tick(int64_t now_ns) noexcept {
   if (!s.host_driven || !s.started) return;
   // The host's thread is the control thread for this cycle: a real-time section, as tele's own.
   setRealtimeSection(true);
-  (void)s.cycle(TickInfo{now_ns, now_ns, s.host_ticks++});
+  const uint64_t index = s.host_ticks.load(std::memory_order_relaxed);
+  (void)s.cycle(TickInfo{now_ns, now_ns, index});
+  s.host_ticks.store(index + 1, std::memory_order_relaxed);
   setRealtimeSection(false);
 }
 
@@ -292,7 +294,7 @@ nlohmann::json SlaveEngine::metrics() const {
   if (s.camera_thread) {
     j["camera_wake_latency_us"] = histogramJson(s.camera_thread->wakeLatencyNs().snapshot(), 1e3);
   }
-  if (s.host_driven) j["control_ticks"] = s.host_ticks;
+  if (s.host_driven) j["control_ticks"] = s.host_ticks.load();
   if (s.control_thread) {
     const PeriodicThread& c = *s.control_thread;
     j["control_wake_latency_us"] = histogramJson(c.wakeLatencyNs().snapshot(), 1e3);

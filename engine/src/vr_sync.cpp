@@ -103,7 +103,10 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
     if (!pending_.push(c)) bump(sent_overflow_);  // the oldest never got applied: dropped
     if (c.changed) {
       bump(commands_changed_);
-      if (first_command_ns_ == 0) first_command_ns_ = c.sent_ns;
+      if (first_command_ns_ == 0) {
+        first_command_ns_ = c.sent_ns;
+        task_first_ns_.store(first_command_ns_, std::memory_order_relaxed);
+      }
       last_change_ns_ = c.sent_ns;
       if (misop_pending_.full()) {
         bump(misop_overflow_);
@@ -249,6 +252,7 @@ void VrSync::onReport(const net::MotionReportMsg& r, int64_t offset_ns) noexcept
   if (r.event == net::MotionEvent::kStarted || r.event == net::MotionEvent::kCompleted) {
     apply_ewma_s_ = have_ttr_ ? apply_ewma_s_ + kEwma * (ttr_s - apply_ewma_s_) : ttr_s;
     have_ttr_ = true;
+    ttr_pred_ms_.store(apply_ewma_s_ * 1e3, std::memory_order_relaxed);
   }
   switch (r.event) {
     case net::MotionEvent::kStarted: return;
@@ -270,9 +274,11 @@ void VrSync::onReport(const net::MotionReportMsg& r, int64_t offset_ns) noexcept
   if (online_) {
     rls_.update(r.L_mm, Tro_s);
     model_box_.write(rls_.model());
+    model_updates_.store(rls_.updates(), std::memory_order_relaxed);
   }
   const int64_t real_ns = r.event_ns - offset_ns;
   last_arrival_ns_ = std::max(last_arrival_ns_, real_ns);
+  task_last_ns_.store(last_arrival_ns_, std::memory_order_relaxed);
   if (arrivals_size_ == arrivals_.size()) {  // should not happen: arrivals resolve each frame
     std::move(arrivals_.begin() + 1, arrivals_.end(), arrivals_.begin());
     --arrivals_size_;
@@ -330,7 +336,8 @@ void VrSync::resolveArrivals(int64_t model_ns) noexcept {
     rec.a_s_per_mm = m.a_s_per_mm;
     rec.b_s = m.b_s;
     if (motions_.size() < motions_.capacity()) {
-      motions_.push_back(rec);  // within the reserved capacity: no allocation
+      motions_.push_back(rec);  // within the reserved capacity: no allocation, no move
+      motions_recorded_.store(motions_.size(), std::memory_order_release);
     } else {
       bump(motions_unrecorded_);
     }
@@ -445,7 +452,11 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
   const HistogramSnapshot a = arrival_abs_us_.snapshot();
   const MotionModel m = model();
   nlohmann::json motions = nlohmann::json::array();
-  for (const MotionRecord& r : motions_) {
+  // The records published so far: written before their count, never moved (reserved capacity).
+  const size_t recorded = motions_recorded_.load(std::memory_order_acquire);
+  const MotionRecord* records = motions_.data();
+  for (size_t i = 0; i < recorded; ++i) {
+    const MotionRecord& r = records[i];
     motions.push_back({{"seq", r.seq},
                        {"L_mm", r.L_mm},
                        {"Tro_pred_s", r.Tro_pred_s},
@@ -460,9 +471,8 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
                        {"model_b_s", r.b_s}});
   }
   const uint64_t checked = misop_checked_.load();
-  const double task_s = first_command_ns_ != 0 && last_arrival_ns_ > first_command_ns_
-                            ? nsToS(last_arrival_ns_ - first_command_ns_)
-                            : 0.0;
+  const int64_t first = task_first_ns_.load(), last = task_last_ns_.load();
+  const double task_s = first != 0 && last > first ? nsToS(last - first) : 0.0;
   return {
       {"mode", enumName(mode_)},
       {"discrepancy_mm_p95", d.percentile(95) / 1e3},
@@ -495,7 +505,7 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
       {"blocking_timeouts", gate_timeouts},
       {"vr_too_slow", vr_too_slow_.load()},
       {"resyncs", resyncs_.load()},
-      {"Ttr_pred_ms", have_ttr_ ? apply_ewma_s_ * 1e3 : 0.0},
+      {"Ttr_pred_ms", ttr_pred_ms_.load()},
       {"frame_period_ms", frame_period_s_ * 1e3},
       {"observer_gain", observer_gain_},
       {"model",
@@ -504,7 +514,7 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
         {"initial_a_s_per_mm", model0_.a_s_per_mm},
         {"initial_b_s", model0_.b_s},
         {"online", online_},
-        {"updates", rls_.updates()}}},
+        {"updates", model_updates_.load()}}},
       {"overflow",
        {{"commands", sent_overflow_.load()},
         {"reports", report_overflow_.load()},

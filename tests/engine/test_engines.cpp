@@ -65,6 +65,39 @@ struct Session {
 
 }  // namespace
 
+TEST_CASE("metrics() and status() may be read from another thread while both engines run") {
+  // Under ThreadSanitizer this proves what metrics() reads is published, not shared: the force
+  // path, the link, the VR sync, the video stages and the slave's control loop all write while
+  // this thread reads them.
+  for (const char* mode : {"multi", "single"}) {
+    CAPTURE(mode);
+    Session s(directProfile({std::string("threading.mode=") + mode, "video.width=320",
+                             "video.height=240", "video.fps=20"}));
+    uint64_t last_ft = 0, last_commands = 0;
+    int reads = 0;
+    const bool flowing = waitFor(
+        [&] {
+          const auto m = s.master->metrics();
+          const auto sm = s.slave.metrics();
+          (void)s.master->status();
+          (void)s.slave.status();
+          ++reads;
+          const auto ft = m["ft_samples_received"].get<uint64_t>();
+          const auto commands = sm["commands_received"].get<uint64_t>();
+          CHECK(ft >= last_ft);  // counts only grow
+          CHECK(commands >= last_commands);
+          last_ft = ft;
+          last_commands = commands;
+          return ft > 1000 && m["frames_decoded"].get<uint64_t>() > 5 &&
+                 m["sync"]["motions"].is_array() && sm["control_ticks"].get<uint64_t>() > 1000;
+        },
+        kWaitS);
+    s.stop();
+    CHECK(flowing);
+    CHECK(reads > 1);
+  }
+}
+
 TEST_CASE("the force path runs end to end between the engines") {
   Session s(directProfile());
   // Waits for the FT stream, not for time: 1500 rendered samples.

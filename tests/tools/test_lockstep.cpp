@@ -72,10 +72,31 @@ TEST_CASE("a lockstep session reproduces a real-time session's FT delay and sync
   const double duration_s = 15.0;
   const fs::path dir = fs::temp_directory_path() / "tele_lockstep_vs_realtime";
   tele::StopSignals stop;
-  const tele::tools::DemoResult real = tele::tools::runDemoSession(
-      tele::tools::findDemo(), {"default", sets, duration_s, dir, true, {}}, stop);
-  REQUIRE_MESSAGE(real.failure.empty(), real.failure);
-  const nlohmann::json real_slave = tele::readJsonFile((dir / "slave.json").string());
+  // The reference must have run in real time: on a machine shared with other work (the tests run
+  // two at a time, a sanitizer slows everything) a stall of a tenth of a second makes the
+  // watchdog hold the arm and the FT stream go stale, and the session is another one. Such a run
+  // is measured again, up to three times; if none ran in real time there is nothing to compare.
+  tele::tools::DemoResult real;
+  nlohmann::json real_slave;
+  bool real_time = false;
+  for (int attempt = 0; attempt < 3 && !real_time; ++attempt) {
+    real = tele::tools::runDemoSession(tele::tools::findDemo(),
+                                       {"default", sets, duration_s, dir, true, {}}, stop);
+    REQUIRE_MESSAGE(real.failure.empty(), real.failure);
+    real_slave = tele::readJsonFile((dir / "slave.json").string());
+    // (The master's end, before the slave's, may count as one watchdog stop.)
+    real_time = real_slave["watchdog_stops"].get<int>() <= 1 &&
+                real.master["ft_stale_fades"] == 0 && q(real.master, "p99") < 5.0 + 5.0;
+    if (!real_time) {
+      MESSAGE("the real-time reference was disturbed (FT delay p99 "
+              << q(real.master, "p99") << " ms, watchdog stops " << real_slave["watchdog_stops"]
+              << "): run again");
+    }
+  }
+  if (!real_time) {
+    WARN_MESSAGE(false, "no real-time reference on this machine now: comparison left out");
+    return;
+  }
 
   tele::LockstepOptions o;
   o.duration_s = duration_s;

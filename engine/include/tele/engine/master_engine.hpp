@@ -98,8 +98,8 @@ class MasterEngine {
 
   // Live view; from one (non-real-time) thread at a time; allocates.
   [[nodiscard]] MasterStatus status();
-  // Every metric as JSON. Call after stop() (before it, the loops are still writing); while
-  // running, use status().
+  // Every metric as JSON, from any thread, while the engine runs too (every figure is read from
+  // an atomic, a histogram or a mailbox its thread publishes); final after stop(). Allocates.
   [[nodiscard]] nlohmann::json metrics() const;
   // The local port of the control socket (after start()).
   [[nodiscard]] uint16_t controlPort() const;

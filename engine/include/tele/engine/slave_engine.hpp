@@ -82,8 +82,8 @@ class SlaveEngine {
   void setTransport(net::Transport& transport);
 
   [[nodiscard]] SlaveStatus status() const;
-  // Every metric as JSON. Call after stop() (before it, the loops are still writing); while
-  // running, use status().
+  // Every metric as JSON, from any thread, while the engine runs too (every figure is read from
+  // an atomic, a histogram or a mailbox its thread publishes); final after stop(). Allocates.
   [[nodiscard]] nlohmann::json metrics() const;
   [[nodiscard]] uint16_t controlPort() const;
   // The local port of the video socket (after start(); 0 without a camera).

@@ -106,7 +106,8 @@ class VrSync final : public OperatorView {
 
   // Live summary; one non-real-time thread at a time; allocates.
   [[nodiscard]] VrSyncStatus status();
-  // Every sync metric (the master's "sync" object). After the stages have stopped.
+  // Every sync metric (the master's "sync" object). Any thread, while the stages run too: what it
+  // reads is published through atomics (the motion records are append-only, counted by one).
   [[nodiscard]] nlohmann::json metrics(uint64_t commands_refused, uint64_t gate_timeouts) const;
 
  private:
@@ -239,6 +240,11 @@ class VrSync final : public OperatorView {
   std::atomic<uint64_t> resyncs_{0};
   std::atomic<uint64_t> motions_unrecorded_{0};
   std::atomic<uint64_t> commands_changed_{0};
+  std::atomic<size_t> motions_recorded_{0};  // motions_[0, this) are written and final
+  std::atomic<int64_t> task_first_ns_{0};    // first_command_ns_
+  std::atomic<int64_t> task_last_ns_{0};     // last_arrival_ns_
+  std::atomic<double> ttr_pred_ms_{0.0};     // apply_ewma_s_ in ms once there is one
+  std::atomic<uint64_t> model_updates_{0};
   HistogramSnapshot status_disc_snap_;
   HistogramSnapshot status_arr_snap_;
 };
