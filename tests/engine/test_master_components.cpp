@@ -1,0 +1,175 @@
+// The master's haptic-thread components on their own, on virtual time and without a socket:
+// HapticForce (FT ring to force, delays, fades) and AnchoredMapping (the anchor and its drops).
+#include <doctest/doctest.h>
+
+#include <vector>
+
+#include "anchored_mapping.hpp"
+#include "haptic_force.hpp"
+#include "tele/config/profile.hpp"
+#include "tele/core/clock.hpp"
+
+using namespace tele;
+
+namespace {
+
+constexpr int64_t kT0 = 100'000'000'000;
+constexpr int64_t kPeriod = 1'000'000;
+
+// A device that records the forces it is given.
+struct RecordingDevice final : HapticDevice {
+  HapticSample read(int64_t) noexcept override { return {}; }
+  DeviceStatus writeForce(const Vec3& f, int64_t) noexcept override {
+    forces.push_back(f);
+    return DeviceStatus::kOk;
+  }
+  [[nodiscard]] double maxForceN() const noexcept override { return 3.3; }
+  std::vector<Vec3> forces;
+};
+
+detail::FtArrival sample(uint64_t index, int64_t sensed_ns, int64_t arrival_ns, double fx) {
+  detail::FtArrival a;
+  a.sample.sample_index = index;
+  a.sample.sensed_ns = sensed_ns;
+  a.sample.w_sensor.force_N = Vec3(fx, 0, 0);
+  a.arrival_ns = a.ready_ns = arrival_ns;
+  return a;
+}
+
+}  // namespace
+
+TEST_CASE("HapticForce renders the newest sample, times it, and fades a stale stream to zero") {
+  VirtualClock clock(kT0);
+  ScopedVirtualClock use(clock);
+  const Profile p = loadProfile("default", {});
+  SpscRing<detail::FtArrival> ring(64);
+  Mailbox<net::ClockEstimate> sync;
+  Mailbox<HapticLive> live;
+  RtLog log;
+  RecordingDevice dev;
+  detail::HapticForce force(p, dev.maxForceN(), kPeriod, ring, sync, live, log);
+  net::ClockEstimate ce;
+  ce.valid = true;  // the slave's clock is the master's here
+  sync.write(ce);
+
+  // Two samples in one tick: the newer one is rendered, both are timed (sensed 5 and 4 ms ago).
+  REQUIRE(ring.tryPush(sample(0, kT0 - 5'000'000, kT0 - 200'000, 2.0)));
+  REQUIRE(ring.tryPush(sample(1, kT0 - 4'000'000, kT0 - 100'000, 4.0)));
+  uint64_t tick = 0;
+  auto step = [&](bool device_ok = true) {
+    const int64_t t = kT0 + static_cast<int64_t>(tick) * kPeriod;
+    clock.set(t);
+    (void)force.tick(TickInfo{t, t, tick++}, device_ok, dev);
+  };
+  step();
+  const HistogramSnapshot d = force.ftDelayNs().snapshot();
+  CHECK(d.count == 2);
+  CHECK(d.min == 4'000'000);
+  CHECK(d.max == 5'000'000);
+  REQUIRE(dev.forces.size() == 1);
+  CHECK(dev.forces[0].norm() > 0.0);
+  CHECK(force.json()["ft_samples_superseded"] == 1);
+  HapticLive l;
+  REQUIRE(live.read(l));
+  CHECK(l.samples == 1);
+  CHECK(l.ft_delay_ms == doctest::Approx(4.0));
+
+  // The same sample is rendered on while fresh: the force ramps to force_scale * 4 N (clamped
+  // to the device), no faster than the rate limit allows.
+  for (int i = 0; i < 20; ++i) step();
+  const double held = dev.forces.back().norm();
+  CHECK(held == doctest::Approx(std::min(p.master.force_scale * 4.0, 3.3)));
+  for (size_t i = 1; i < dev.forces.size(); ++i) {
+    CHECK((dev.forces[i] - dev.forces[i - 1]).norm() <=
+          p.master.max_force_rate_N_per_s * 1e-3 + 1e-9);
+  }
+
+  // Silence past safety.ft_stale_ms: the force fades to zero within kFadeS, counted once.
+  const size_t before = dev.forces.size();
+  while (static_cast<double>(tick) * 1e-3 < p.safety.ft_stale_ms * 1e-3 + 0.02) step();
+  CHECK(force.staleFades() == 1);
+  CHECK(dev.forces.back().isZero());
+  size_t ticks_to_zero = 0;
+  for (size_t i = before; i < dev.forces.size() && !dev.forces[i].isZero(); ++i) ++ticks_to_zero;
+  CHECK(ticks_to_zero <= static_cast<size_t>(p.safety.ft_stale_ms) +
+                             static_cast<size_t>(detail::HapticForce::kFadeS * 1e3) + 1);
+  CHECK(force.json()["fade_ms"]["count"] == 1);
+}
+
+TEST_CASE("HapticForce fades the force out while the device reports a fault") {
+  VirtualClock clock(kT0);
+  ScopedVirtualClock use(clock);
+  const Profile p = loadProfile("default", {});
+  SpscRing<detail::FtArrival> ring(64);
+  Mailbox<net::ClockEstimate> sync;
+  Mailbox<HapticLive> live;
+  RtLog log;
+  RecordingDevice dev;
+  detail::HapticForce force(p, dev.maxForceN(), kPeriod, ring, sync, live, log);
+  for (uint64_t i = 0; i < 30; ++i) {
+    const int64_t t = kT0 + static_cast<int64_t>(i) * kPeriod;
+    clock.set(t);
+    REQUIRE(ring.tryPush(sample(i, t - 5'000'000, t - 100'000, 4.0)));
+    (void)force.tick(TickInfo{t, t, i}, i < 20, dev);  // the device faults from tick 20 on
+  }
+  CHECK(dev.forces[19].norm() > 0.5);
+  CHECK(dev.forces.back().isZero());  // 10 faulted ticks: past kFadeS
+}
+
+TEST_CASE("AnchoredMapping anchors to the slave's hand and drops the anchor when it must") {
+  const Profile p = loadProfile("default", {});
+  Mailbox<Pose> slave_hand;
+  RtLog log;
+  detail::AnchoredMapping anchor(p, slave_hand, log);
+  const HapticSample hs;
+  detail::AnchoredMapping::Conditions c;
+  c.now_ns = kT0;
+  c.last_heard_ns = kT0;
+
+  // Nothing from the slave yet: no anchor, no command.
+  CHECK_FALSE(anchor.step(hs, c).anchored);
+  Pose hand;
+  hand.p = Vec3(0.4, 0.1, 0.3);
+  slave_hand.write(hand);
+  auto s = anchor.step(hs, c);
+  CHECK(s.anchored);
+  CHECK(s.reanchored);
+  CHECK(s.anchor.p.isApprox(hand.p));
+  CHECK(s.target.p.isApprox(hand.p));  // the stylus has not moved: the arm stays where it is
+  CHECK_FALSE(anchor.step(hs, c).reanchored);
+
+  // The link goes down: the anchor goes, counted, and comes back only with a new report.
+  c.now_ns = kT0 + msToNs(p.safety.link_timeout_ms) + 1;
+  CHECK_FALSE(anchor.step(hs, c).anchored);
+  CHECK(anchor.reanchors() == 1);
+  c.last_heard_ns = c.now_ns;
+  CHECK_FALSE(anchor.step(hs, c).anchored);  // the same report as before: no anchor from it
+  slave_hand.write(hand);
+  CHECK(anchor.step(hs, c).reanchored);
+
+  // The e-stop and a device fault drop it too; neither anchors while it stands, and the anchor
+  // comes back from a report newer than the drop.
+  c.estop = true;
+  CHECK_FALSE(anchor.step(hs, c).anchored);
+  slave_hand.write(hand);
+  CHECK_FALSE(anchor.step(hs, c).anchored);
+  c.estop = false;
+  CHECK(anchor.step(hs, c).reanchored);
+  c.device_ok = false;
+  CHECK_FALSE(anchor.step(hs, c).anchored);
+  slave_hand.write(hand);
+  CHECK_FALSE(anchor.step(hs, c).anchored);
+  c.device_ok = true;
+  CHECK(anchor.step(hs, c).reanchored);
+
+  // The slave's resume guard: the anchor follows the hand it reports where it holds the arm.
+  c.resume_guard = true;
+  CHECK(anchor.step(hs, c).anchored);  // the same report: the anchor stands
+  hand.p.x() += 0.01;
+  slave_hand.write(hand);
+  s = anchor.step(hs, c);
+  CHECK(s.reanchored);  // taken again at once, at the hand where the slave holds the arm
+  CHECK(s.anchor.p.isApprox(hand.p));
+  CHECK(s.target.p.isApprox(hand.p));
+  CHECK(anchor.resumeGuards() == 1);
+}
