@@ -1,5 +1,7 @@
 // The link security of one side, from the profile: a session per channel (control and video),
-// keys from security.key_dir, or nothing at all with security.insecure.
+// keys from security.key_dir, or nothing at all with security.insecure. Built with the engine and
+// wired to the channels by start(); the sessions then seal and open on the channels' threads,
+// and their counts (metrics()) are atomics any thread reads.
 #pragma once
 
 #include <cstdint>

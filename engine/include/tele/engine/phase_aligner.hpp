@@ -21,6 +21,9 @@
 // as a 10th percentile did, left the median of a stream jittered by more than a period waiting
 // most of one.) Real-time safe.
 //
+// One thread calls it (the haptic loop's, through HapticForce, which publishes its figures for
+// the others); it owns nothing shared.
+//
 //   PhaseAligner aligner(1'000'000, 50'000, true);
 //   // per sample taken in a tick:  aligner.taken(tick.deadline_ns, arrival_ns, sensed_ns);
 //   // once per tick:               deadline_shift_ns = aligner.onTick();
