@@ -43,6 +43,7 @@ VrSync::VrSync(const Profile& p, const Mailbox<net::ClockEstimate>& clock)
       misop_pending_(kMisop) {
   motions_.reserve(kMotions);
   model_box_.write(model0_);
+  frame_period_ms_.store(frame_period_s_ * 1e3);
 }
 
 MotionModel VrSync::model() const noexcept {
@@ -86,6 +87,7 @@ bool VrSync::step(int64_t frame_ns, Pose& shown) noexcept {
     // A stalled frame counts as two periods at most: one stall must not stretch Tvr.
     const double dt_s = std::min(nsToS(frame_ns - last_frame_ns_), 2.0 * nominal_period_s_);
     frame_period_s_ += kEwma * (dt_s - frame_period_s_);
+    frame_period_ms_.store(frame_period_s_ * 1e3, std::memory_order_relaxed);
   }
   last_frame_ns_ = frame_ns;
   const uint64_t rs = resync_.load(std::memory_order_relaxed);
@@ -506,7 +508,7 @@ nlohmann::json VrSync::metrics(uint64_t commands_refused, uint64_t gate_timeouts
       {"vr_too_slow", vr_too_slow_.load()},
       {"resyncs", resyncs_.load()},
       {"Ttr_pred_ms", ttr_pred_ms_.load()},
-      {"frame_period_ms", frame_period_s_ * 1e3},
+      {"frame_period_ms", frame_period_ms_.load()},
       {"observer_gain", observer_gain_},
       {"model",
        {{"a_s_per_mm", m.a_s_per_mm},

@@ -245,6 +245,7 @@ class VrSync final : public OperatorView {
   std::atomic<int64_t> task_last_ns_{0};     // last_arrival_ns_
   std::atomic<double> ttr_pred_ms_{0.0};     // apply_ewma_s_ in ms once there is one
   std::atomic<uint64_t> model_updates_{0};
+  std::atomic<double> frame_period_ms_{0.0};  // frame_period_s_ in ms
   HistogramSnapshot status_disc_snap_;
   HistogramSnapshot status_arr_snap_;
 };
