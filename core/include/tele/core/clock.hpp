@@ -86,11 +86,11 @@ class ScopedVirtualClock {
 
 // nowNs() as a std::chrono clock, for timers that must follow the installed clock (net::Timer).
 struct TeleClock {
-  using rep = int64_t;
-  using period = std::nano;
-  using duration = std::chrono::nanoseconds;
-  using time_point = std::chrono::time_point<TeleClock>;
-  static constexpr bool is_steady = true;
+  using rep = int64_t;                                    // NOLINT: std::chrono's names
+  using period = std::nano;                               // NOLINT: std::chrono's names
+  using duration = std::chrono::nanoseconds;              // NOLINT: std::chrono's names
+  using time_point = std::chrono::time_point<TeleClock>;  // NOLINT: std::chrono's names
+  static constexpr bool is_steady = true;                 // NOLINT: std::chrono's names
   static time_point now() noexcept { return time_point(duration(nowNs())); }
 };
 

@@ -16,12 +16,12 @@
 namespace tele::net {
 
 // How long the reactor waits for a timer: the time left on real time, nothing on virtual time
-// (which moves only between polls).
+// (which moves only between polls). The names are Asio's.
 struct TeleWaitTraits {
-  static TeleClock::duration to_wait_duration(const TeleClock::duration& d) noexcept {
+  static TeleClock::duration to_wait_duration(const TeleClock::duration& d) noexcept {  // NOLINT
     return virtualTime() ? TeleClock::duration::zero() : d;
   }
-  static TeleClock::duration to_wait_duration(const TeleClock::time_point& t) noexcept {
+  static TeleClock::duration to_wait_duration(const TeleClock::time_point& t) noexcept {  // NOLINT
     return virtualTime() ? TeleClock::duration::zero() : t - TeleClock::now();
   }
 };
