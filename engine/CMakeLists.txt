@@ -16,7 +16,9 @@ add_library(tele_engine STATIC
   src/vr_sync.cpp
   src/link_security.cpp
   src/safety_supervisor.cpp
-  src/passivity.cpp)
+  src/passivity.cpp
+  src/local_model.cpp
+  src/surface_estimator.cpp)
 add_library(tele::engine ALIAS tele_engine)
 target_include_directories(tele_engine PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                            $<INSTALL_INTERFACE:${CMAKE_INSTALL_INCLUDEDIR}>)

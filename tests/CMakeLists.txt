@@ -73,6 +73,7 @@ tele_add_test(test_engine
           engine/test_command_gate.cpp engine/test_vr_sync.cpp engine/test_security.cpp
           engine/test_safety.cpp engine/test_safety_supervisor.cpp engine/test_ft_stream.cpp
           engine/test_master_components.cpp engine/test_passivity.cpp
+          engine/test_local_model.cpp
   LIBS tele::engine tele::sim tele_rt_guard LABELS threaded)
 # The engines' private components (engine/src/) are tested on their own too.
 target_include_directories(test_engine PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../engine/src)

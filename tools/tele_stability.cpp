@@ -75,7 +75,7 @@ struct Point {
   std::string grip;
   std::string arch;
   std::vector<double> gen_max, osc, hz, losses, f_err, felt, meas, drag, pos_err, hand, chatter,
-      press_err, drift;
+      press_err, drift, r_err, s_err, s_err_aligned, s_felt, s_meas, converge, hyst;
 };
 
 }  // namespace
@@ -99,7 +99,7 @@ int main(int argc, char** argv) {
   // Felt 0.2, 0.7 and 2 N/mm at the stylus after the default scales (x force 0.25, x position 3).
   std::string stiffness = "267,933,2667";
   std::string grips = "light,firm";
-  std::string archs = "direct,tdpa";
+  std::string archs = "direct,tdpa,local_model";
   int repeats = 3;
   app.add_option("--out", out, "Directory for stability.csv and the figures")
       ->capture_default_str();
@@ -174,7 +174,7 @@ int main(int argc, char** argv) {
       for (const std::string& g : gs) {
         for (double k : ks) {
           for (double d : ds) {
-            Point pt{d, k, g, a, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}};
+            Point pt{d, k, g, a, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}};
             for (int r = 1; r <= repeats; ++r) {
               std::vector<std::string> set = args.overrides();
               set.push_back("link.enabled=true");
@@ -203,6 +203,20 @@ int main(int argc, char** argv) {
               pt.chatter.push_back(b["oscillation"]["above_50hz_rms_N"].get<double>());
               pt.press_err.push_back(b["transparency"]["press_position_error_mm"].get<double>());
               pt.drift.push_back(b["transparency"]["position_drift_end_mm"].get<double>());
+              const nlohmann::json& tr = b["transparency"];
+              pt.r_err.push_back(tr["rendered_force_error_rms_N"].get<double>());
+              pt.s_err.push_back(tr["settled"]["rendered_force_error_rms_N"].get<double>());
+              pt.s_err_aligned.push_back(
+                  tr["settled"]["rendered_force_error_aligned_rms_N"].get<double>());
+              pt.hyst.push_back(tr["hysteresis_ratio"].get<double>());
+              pt.s_felt.push_back(tr["settled"]["felt_stiffness_N_per_mm"].get<double>());
+              pt.s_meas.push_back(tr["settled"]["measured_stiffness_N_per_mm"].get<double>());
+              // The local model's: from its first estimate in contact to the rendering's
+              // agreement with it (-1: none, or another architecture).
+              pt.converge.push_back(res.master.contains("local_model")
+                                        ? res.master["local_model"]["first_convergence_ms"]
+                                              .get<double>()
+                                        : -1.0);
               ++done;
               const double el =
                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -238,6 +252,13 @@ int main(int argc, char** argv) {
                                             "above_50hz_rms_N",
                                             "press_position_error_mm",
                                             "position_drift_end_mm",
+                                            "rendered_force_error_rms_N",
+                                            "settled_rendered_force_error_rms_N",
+                                            "settled_rendered_force_error_aligned_rms_N",
+                                            "hysteresis_ratio",
+                                            "settled_felt_stiffness_N_per_mm",
+                                            "settled_measured_stiffness_N_per_mm",
+                                            "model_convergence_ms",
                                             "stable",
                                             "model_stable",
                                             "model_critical_delay_ms",
@@ -305,6 +326,13 @@ int main(int argc, char** argv) {
            tele::tools::csvNumber(tele::tools::median(pt.chatter)),
            tele::tools::csvNumber(tele::tools::median(pt.press_err)),
            tele::tools::csvNumber(tele::tools::median(pt.drift)),
+           tele::tools::csvNumber(tele::tools::median(pt.r_err)),
+           tele::tools::csvNumber(tele::tools::median(pt.s_err)),
+           tele::tools::csvNumber(tele::tools::median(pt.s_err_aligned)),
+           tele::tools::csvNumber(tele::tools::median(pt.hyst)),
+           tele::tools::csvNumber(tele::tools::median(pt.s_felt)),
+           tele::tools::csvNumber(tele::tools::median(pt.s_meas)),
+           tele::tools::csvNumber(tele::tools::median(pt.converge)),
            stable ? "1" : "0",
            model_stable ? "1" : "0",
            tele::tools::csvNumber(pred.stable_any_delay ? INFINITY

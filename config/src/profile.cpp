@@ -452,9 +452,30 @@ const std::vector<KeyDef>& schema() {
     k.push_back(num(
         "world.tip_radius_m", 0.0005, 0.2,
         [](Profile & p) -> auto& { return p.world.tip_radius_m; }));
+    k.push_back(num(
+        "world.block_height_m", 0, 0.2,
+        [](Profile & p) -> auto& { return p.world.block_height_m; }));
+    k.push_back(num(
+        "world.block_appears_s", 0, 1e6,
+        [](Profile & p) -> auto& { return p.world.block_appears_s; }));
 
     k.push_back(choice(
         "control.architecture", [](Profile & p) -> auto& { return p.control.architecture; }));
+    k.push_back(num(
+        "control.model_prior_stiffness_N_per_m", 1, 1e6,
+        [](Profile & p) -> auto& { return p.control.model_prior_stiffness_N_per_m; }));
+    k.push_back(num(
+        "control.model_min_stiffness_N_per_m", 0, 1e6,
+        [](Profile & p) -> auto& { return p.control.model_min_stiffness_N_per_m; }));
+    k.push_back(num(
+        "control.model_max_stiffness_N_per_m", 1, 1e6,
+        [](Profile & p) -> auto& { return p.control.model_max_stiffness_N_per_m; }));
+    k.push_back(num(
+        "control.model_blend_s", 0.001, 10,
+        [](Profile & p) -> auto& { return p.control.model_blend_s; }));
+    k.push_back(num(
+        "control.model_force_rate_N_per_s", 0.01, 1e5,
+        [](Profile & p) -> auto& { return p.control.model_force_rate_N_per_s; }));
 
     k.push_back(integer(
         "operator.seed", 0, 9.007e15, [](Profile & p) -> auto& { return p.op.seed; }));
@@ -486,6 +507,10 @@ const std::vector<KeyDef>& schema() {
         [](Profile & p) -> auto& { return p.op.hand_stiffness_N_per_m; }));
     k.push_back(num(
         "operator.push_force_N", 0, 10, [](Profile & p) -> auto& { return p.op.push_force_N; }));
+    k.push_back(num(
+        "operator.push_swing", 0, 1, [](Profile & p) -> auto& { return p.op.push_swing; }));
+    k.push_back(num(
+        "operator.push_hz", 0.01, 20, [](Profile & p) -> auto& { return p.op.push_hz; }));
     k.push_back(num(
         "operator.stylus.mass_kg", 0.001, 10,
         [](Profile & p) -> auto& { return p.op.stylus_mass_kg; }));
@@ -721,9 +746,16 @@ void validate(const Profile& p, const std::string& where) {
                       detail::tomlQuote(p.arm.model) + ")");
   }
   // Passivity control holds the servo's setpoint back; a planner's motions have no such setpoint.
-  if (p.control.architecture == ControlArchitecture::kTdpa && p.slave.mode != SlaveMode::kServo) {
+  // The local model's slave tracks the hand's commands in servo mode too.
+  if (p.control.architecture != ControlArchitecture::kDirect && p.slave.mode != SlaveMode::kServo) {
+    throw ConfigError(where + ": key 'control.architecture' = " +
+                      detail::tomlQuote(enumName(p.control.architecture)) +
+                      " needs slave.mode = \"servo\"");
+  }
+  if (p.control.model_min_stiffness_N_per_m >= p.control.model_max_stiffness_N_per_m) {
     throw ConfigError(where +
-                      ": key 'control.architecture' = \"tdpa\" needs slave.mode = \"servo\"");
+                      ": key 'control.model_min_stiffness_N_per_m' must be below "
+                      "control.model_max_stiffness_N_per_m");
   }
   // Blocking waits for each motion's report; a servo streams setpoints and reports no motions.
   if (p.slave.mode == SlaveMode::kServo && p.sync.mode == SyncMode::kBlocking) {

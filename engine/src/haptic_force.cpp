@@ -66,8 +66,10 @@ int64_t HapticForce::tick(const TickInfo& t, bool device_ok, HapticDevice& dev,
     stale_at_ns_ = newest_.arrival_ns + stale_ns_;
     fade_rate_N_per_s_ = fmap_.last().norm() / kFadeS;
     bump(stale_fades_);
-    log_.warn("FT stream stale ({:.1f} ms since the newest sample): force fading out",
-              nsToMs(now - newest_.arrival_ns));
+    if (!local_) {
+      log_.warn("FT stream stale ({:.1f} ms since the newest sample): force fading out",
+                nsToMs(now - newest_.arrival_ns));
+    }
   }
 
   // Keep re-mapping the newest sample so the rate limit ramps towards it (also after a loss of
@@ -76,6 +78,7 @@ int64_t HapticForce::tick(const TickInfo& t, bool device_ok, HapticDevice& dev,
   const uint64_t limited = fmap_.rateLimitCount();
   const Vec3 f_mapped =
       device_fading_ ? fmap_.fadeToZero(dt_s_, device_fade_rate_N_per_s_)
+      : local_       ? fmap_.map(Wrench{f_local_, Vec3::Zero()}, Quat::Identity(), dt_s_)
       : have_sample_ ? fmap_.map(newest_.sample.w_sensor, newest_.sample.R_base_sensor, dt_s_)
                      : fmap_.fadeToZero(dt_s_, fade_rate_N_per_s_);
   // Passivity control cuts the force's component along the stylus's motion; it never adds force.

@@ -66,6 +66,13 @@ class HapticForce {
   // control.architecture = "tdpa": every force goes through `pc` before it is written (it must
   // outlive this). Before the haptic loop starts.
   void usePassivity(MasterPassivity* pc) noexcept { pc_ = pc; }
+  // control.architecture = "local_model", before each tick: `on`, the next tick renders `f_base`
+  // (the local model's force on the tool, base frame, slave units) instead of the newest FT
+  // sample, through the same mapping; a stale FT stream does not fade it (the model is local).
+  void renderLocal(bool on, const Vec3& f_base) noexcept {
+    local_ = on;
+    f_local_ = f_base;
+  }
 
   // Any thread.
   [[nodiscard]] const Histogram& ftDelayNs() const noexcept { return ft_delay_ns_; }
@@ -100,6 +107,8 @@ class HapticForce {
   RtLog& log_;
   DeviceFaultWatch write_faults_;
   MasterPassivity* pc_ = nullptr;
+  bool local_ = false;
+  Vec3 f_local_ = Vec3::Zero();
 
   // The haptic thread's.
   ForceMapping fmap_;

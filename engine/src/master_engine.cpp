@@ -19,14 +19,21 @@ MasterEngine::Impl::Impl(const Profile& profile, HapticDevice& device)
       gate(profile.sync.mode, profile.sync.deadband_mm * 1e-3),
       vr(profile, clock),
       security(profile, net::Role::kMaster),
-      link(p, io, {ft_ring, clock, vr, feed, slave_energy}),
+      link(p, io, {ft_ring, clock, vr, feed, slave_energy, slave_model}),
       anchor(p, link.slaveHand(), rtlog),
       force(p, device.maxForceN(), period_ns, ft_ring, clock, feed.haptic, rtlog) {
   if (p.video.enabled) video = std::make_unique<detail::MasterVideo>(p, clock, feed.shown_hand);
-  if (p.control.architecture == ControlArchitecture::kTdpa) {
+  if (p.control.architecture != ControlArchitecture::kDirect) {
+    const bool model = p.control.architecture == ControlArchitecture::kLocalModel;
     passivity = std::make_unique<detail::MasterPassivity>(detail::MasterPassivity::Params{
-        p.master.position_scale, p.master.force_scale, static_cast<double>(period_ns) * 1e-9});
+        p.master.position_scale, p.master.force_scale, static_cast<double>(period_ns) * 1e-9,
+        30.0, model ? kModelDebtDamping_Ns_per_m : 0.0});
     force.usePassivity(passivity.get());
+  }
+  if (p.control.architecture == ControlArchitecture::kLocalModel) {
+    local_model = std::make_unique<detail::LocalModel>(p);
+    // The model is passive while what it gives the hand stays within what the hand put in.
+    passivity->useLocalBudget(true);
   }
 }
 
@@ -83,13 +90,25 @@ int64_t MasterEngine::Impl::hapticTick(const TickInfo& t) noexcept {
       energy_version = v;
       passivity->remote(e.epoch, e.in_J, e.out_J);
     }
-    if (!energy_silence_logged && passivity->ticksWithoutRemote() > kEnergySilenceTicks) {
+    if (!energy_silence_logged && !local_model &&
+        passivity->ticksWithoutRemote() > kEnergySilenceTicks) {
       energy_silence_logged = true;
       rtlog.warn(
           "tdpa: no port energies from the slave for {} ticks: does it run "
           "control.architecture = \"tdpa\"? The force along the stylus's motion is cut",
           kEnergySilenceTicks);
     }
+  }
+  if (local_model) {
+    net::ModelUpdateMsg m;
+    const uint64_t v = slave_model.version();
+    if (v != model_version && slave_model.read(m)) {
+      model_version = v;
+      (void)local_model->offer(m, now);
+    }
+    // A refused estimate: the measured force under the slave's energies' budget, as tdpa.
+    passivity->useLocalBudget(!local_model->fallback());
+    force.renderLocal(!local_model->fallback(), local_model->force(s.target.p, s.anchored, now));
   }
   if (s.anchored) {
     feed.hand_target.write(s.target);
@@ -122,7 +141,8 @@ void MasterEngine::Impl::commandTick(const Pose& target, uint32_t buttons, int64
     if (passivity) {
       const detail::PortEnergy& pe = passivity->port();
       (void)link.send(net::Header{net::MsgType::kEnergy, ++energy_seq, sent_ns},
-                      net::EnergyMsg{passivity->epoch(), pe.in_J, pe.out_J, now});
+                      net::EnergyMsg{passivity->epoch(), local_model && local_model->fallback(),
+                                     pe.in_J, pe.out_J, now});
     }
     if (d.gated) {
       // Busy until the outcome; a lost report ends it after the predicted round trip and motion

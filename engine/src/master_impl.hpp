@@ -19,6 +19,7 @@
 #include "link_security.hpp"
 #include "master_link.hpp"
 #include "master_video.hpp"
+#include "local_model.hpp"
 #include "passivity.hpp"
 #include "side_common.hpp"
 #include "tele/engine/command_gate.hpp"
@@ -53,6 +54,7 @@ struct MasterEngine::Impl {
   Mailbox<net::ClockEstimate> clock;          // receive thread → everyone
   SpscRing<detail::FtArrival> ft_ring{1024};  // receive thread → haptic thread
   Mailbox<net::EnergyMsg> slave_energy;       // receive thread → haptic thread (tdpa)
+  Mailbox<net::ModelUpdateMsg> slave_model;   // receive thread → haptic thread (local_model)
 
   // The VR arm's synchronisation: the gate in the haptic thread, the display in the render stage,
   // the slave's reports from the receive thread (VrSync's rings).
@@ -68,13 +70,20 @@ struct MasterEngine::Impl {
   // The haptic thread's: stylus to command (the mapping, the sync mode's gate) and FT to force.
   detail::AnchoredMapping anchor;
   detail::HapticForce force;
-  // control.architecture = "tdpa": the master port's passivity observer and controller.
+  // control.architecture = "tdpa" (and "local_model", whose model it keeps passive): the master
+  // port's passivity observer and controller.
   std::unique_ptr<detail::MasterPassivity> passivity;
+  // control.architecture = "local_model": the surface the force is rendered from.
+  std::unique_ptr<detail::LocalModel> local_model;
+  uint64_t model_version = 0;  // of slave_model, the newest taken
   uint32_t energy_epoch = detail::firstEpoch();
   uint32_t energy_seq = 0;
   uint64_t energy_version = 0;  // of slave_energy, the newest taken
   bool energy_silence_logged = false;
   static constexpr uint64_t kEnergySilenceTicks = 3000;
+  // local_model: the passivity controller's damper bound (device frame), repaying the energy the
+  // model's updates gave out (docs/local-model.md).
+  static constexpr double kModelDebtDamping_Ns_per_m = 10.0;
   detail::DeviceFaultWatch read_faults{"haptic device read", "force faded out, no commands", rtlog};
   uint32_t command_seq = 0;
   uint64_t command_fail_logged = 0;

@@ -94,6 +94,8 @@ void MasterLink::onDatagram(std::span<const uint8_t> d, const net::PeerAddress& 
     sinks_.feed.arm_state.write(*as);
   } else if (const auto* e = std::get_if<net::EnergyMsg>(&m.payload)) {
     sinks_.energy.write(*e);
+  } else if (const auto* mu = std::get_if<net::ModelUpdateMsg>(&m.payload)) {
+    sinks_.model.write(*mu);
   } else if (const auto* ss = std::get_if<net::SafetyStateMsg>(&m.payload)) {
     safety_state_.write(*ss);
     estop_reported_.store(ss->estop_engaged, std::memory_order_relaxed);

@@ -42,6 +42,7 @@ class MasterLink {
     VrSync& vr;                          // motion reports and arm states
     DisplayFeed& feed;                   // arm states for the display; hand target read back
     Mailbox<net::EnergyMsg>& energy;     // the slave's port energies (tdpa): haptic loop
+    Mailbox<net::ModelUpdateMsg>& model;  // the slave's surface estimate (local_model): haptic
   };
 
   MasterLink(const Profile& p, asio::io_context& io, const Sinks& sinks);

@@ -30,6 +30,15 @@ MasterStatus MasterEngine::status() {
   s.ft_lost = m.link.ftStream().lost();
   s.reanchors = m.anchor.reanchors();
   s.threading = m.p.threading.mode;
+  s.architecture = m.p.control.architecture;
+  if (m.local_model) {
+    const detail::ShownSurface surface = m.local_model->shown();
+    s.model_normal = surface.normal;
+    s.model_point = surface.point - m.p.world.tip_radius_m * surface.normal;
+    s.model_stiffness_N_per_m = surface.stiffness_N_per_m;
+    s.model_confidence = surface.confidence;
+    s.model_fallback = surface.fallback;
+  }
   if (m.video) {
     s.frames_decoded = m.video->framesDecoded();
     const HistogramSnapshot vs = m.video->latencyNs().snapshot();
@@ -148,6 +157,7 @@ nlohmann::json MasterEngine::metrics() const {
     j["realtime"] = m.hold.realtimeJson(*m.haptic);
   }
   if (m.passivity) j["tdpa"] = m.passivity->json();
+  if (m.local_model) j["local_model"] = m.local_model->json();
   return j;
 }
 

@@ -12,6 +12,7 @@ namespace tele::detail {
 
 namespace {
 constexpr double kDampingMinSpeed = 1e-3;  // m/s (device frame)
+constexpr double kRestSpeed = 2e-4;        // m/s (device frame): below, the stylus is at rest
 }  // namespace
 
 uint32_t firstEpoch() noexcept {
@@ -101,15 +102,21 @@ Vec3 MasterPassivity::tick(const Vec3& p_stylus, const Vec3& f, bool p_valid) no
   port_.add(f_prev_.dot(dp) * to_slave_);
   v_ += alpha_v_ * (dp / dt - v_);
   // The controller: what the operator may still be given, and what this force would give.
-  const double budget = std::max(0.0, remote_.inJ() - port_.out_J);
+  const double budget =
+      std::max(0.0, (local_budget_ ? port_.in_J : remote_.inJ()) - port_.out_J);
   const double predicted = f.dot(v_) * dt * to_slave_;
   Vec3 out = f;
   const double v2 = v_.squaredNorm();
-  if (predicted > budget && v2 > 0.0) {
-    // A damper along the predicted motion taking exactly the excess: (f - a v).v dt = budget.
-    const double a = (predicted - budget) / (v2 * dt * to_slave_);
+  // At rest a force does no work: it passes (else a filtered velocity's decaying tail would cut
+  // a held contact's whole force, the tail's direction being the force's). Whatever the stylus
+  // then gives out creeping is observed all the same, and taken back once it moves.
+  if (predicted > budget && v2 >= kRestSpeed * kRestSpeed) {
+    // A damper along the predicted motion taking exactly the excess: (f - a v).v dt = budget;
+    // or, bounded (local_model), as much of it as the bound takes this tick.
+    double a = (predicted - budget) / (v2 * dt * to_slave_);
+    if (params_.max_damping_Ns_per_m > 0.0) a = std::min(a, params_.max_damping_Ns_per_m);
     out = f - a * v_;
-    dissipated_J_.store(dissipated_J_.load(std::memory_order_relaxed) + (predicted - budget),
+    dissipated_J_.store(dissipated_J_.load(std::memory_order_relaxed) + a * v2 * dt * to_slave_,
                         std::memory_order_relaxed);
     bump(active_ticks_);
     // The damping is the PC's figure where the stylus moves; nearly at rest any force along the

@@ -89,6 +89,10 @@ class MasterPassivity {
     double force_scale = 1.0;     // stylus N per slave N
     double dt_s = 0.001;          // the haptic period
     double velocity_hz = 30.0;    // cut-off of the stylus velocity the PC predicts with
+    // The damper's bound (device frame, N*s/m; 0: none). tdpa cuts exactly the excess, however
+    // strong the damper; local_model repays its updates' energy with a damper no stronger than
+    // this, so that a debt is taken back over the motion that follows instead of in one tick.
+    double max_damping_Ns_per_m = 0.0;
   };
   explicit MasterPassivity(const Params& params) noexcept;
 
@@ -102,6 +106,10 @@ class MasterPassivity {
   // `p_valid` false (the device's read failed): the position is not used, the force passes, and
   // the observer starts again from the next valid position.
   Vec3 tick(const Vec3& p_stylus, const Vec3& f, bool p_valid = true) noexcept;
+  // local_model: the budget is the energy the hand put into the local model (its own port's
+  // input), so that the model, whatever its updates, gives back no more than it was given.
+  // Otherwise (and in local_model's fallback) the slave port's input. Real-time safe.
+  void useLocalBudget(bool local) noexcept { local_budget_ = local; }
   // Haptic ticks since restart() without the slave's energies of this epoch (a slave that does
   // not run tdpa sends none).
   [[nodiscard]] uint64_t ticksWithoutRemote() const noexcept { return without_remote_; }
@@ -117,6 +125,7 @@ class MasterPassivity {
   double alpha_v_;   // the velocity filter's coefficient per tick
   bool started_ = false;
   bool resync_ = false;  // the next valid position restarts the observer's motion
+  bool local_budget_ = false;
   uint64_t without_remote_ = 0;
   uint32_t epoch_ = 0;
   Vec3 p_prev_ = Vec3::Zero();

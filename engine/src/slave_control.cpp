@@ -49,8 +49,11 @@ SlaveControl::SlaveControl(const Profile& p, RobotArm& arm, ForceTorqueSensor& f
   // The arm plans no motion faster than the limits; tick() checks what it measures.
   arm_.setSpeedLimits(p.safety.max_hand_speed_m_per_s, p.safety.max_joint_speed_rad_per_s);
   tare_out_.write(tare_);
-  if (p.control.architecture == ControlArchitecture::kTdpa) {
+  if (p.control.architecture != ControlArchitecture::kDirect) {
     pc_ = std::make_unique<SlavePassivity>(SlavePassivity::Params{p.arm.servo_stiffness_N_per_m});
+  }
+  if (p.control.architecture == ControlArchitecture::kLocalModel) {
+    estimator_ = std::make_unique<SurfaceEstimator>(SurfaceEstimator::Params{});
   }
 }
 
@@ -229,12 +232,22 @@ void SlaveControl::observePort(const ArmState& st) noexcept {
   if (v != energy_version_ && master_energy_.read(e)) {
     energy_version_ = v;
     pc_->remote(e.epoch, e.in_J, e.out_J, st.X_base_hand.p);
+    master_direct_ = e.direct_feedback;
   }
   pc_->observe(f_env_base_, st.X_base_hand.p);
 }
 
 // Real-time safe.
 Pose SlaveControl::servoSetpoint(const Pose& cmd, const ArmState& st) noexcept {
+  // local_model: the master renders its model's force, not this one. The servo tracks the hand:
+  // the contact force the estimator measures along its normal is fed forward, so that the servo's
+  // spring does not give way to it (the tool at the command, the force the surface's).
+  if (estimator_ && !master_direct_) {
+    if (!estimator_->inContact()) return cmd;
+    const Vec3& n = estimator_->normal();
+    const double f_n = std::clamp(f_env_base_.dot(n), 0.0, p_.safety.contact_stop_N);
+    return {cmd.p - (f_n / p_.arm.servo_stiffness_N_per_m) * n, cmd.q};
+  }
   return {pc_->setpoint(cmd.p, st.X_base_hand.p), cmd.q};
 }
 
@@ -264,6 +277,7 @@ void SlaveControl::sampleAndSend(const ArmState& st) noexcept {
     last_force_N_[static_cast<size_t>(i)].store(s.w_sensor.force_N[i], std::memory_order_relaxed);
   }
   f_env_base_ = s.R_base_sensor * s.w_sensor.force_N;
+  if (estimator_) estimator_->observe(f_env_base_, st.X_base_hand.p, r.sensed_ns);
   if (safety_.onForce(s.R_base_sensor * s.w_sensor.force_N)) safetyHold(clock_.now());
 
   // Sent the moment it is sensed, to whoever the master is.
@@ -279,7 +293,11 @@ void SlaveControl::sampleAndSend(const ArmState& st) noexcept {
   if (pc_ && pc_->started()) {
     const PortEnergy& pe = pc_->port();
     (void)link_.sendTo(to, net::Header{net::MsgType::kEnergy, ++energy_seq_, clock_.now()},
-                       net::EnergyMsg{pc_->epoch(), pe.in_J, pe.out_J, r.sensed_ns});
+                       net::EnergyMsg{pc_->epoch(), false, pe.in_J, pe.out_J, r.sensed_ns});
+  }
+  if (estimator_ && estimator_->due(clock_.now())) {
+    (void)link_.sendTo(to, net::Header{net::MsgType::kModelUpdate, ++model_seq_, clock_.now()},
+                       estimator_->message(clock_.now()));
   }
 }
 
@@ -312,6 +330,10 @@ nlohmann::json SlaveControl::json() const {
 
 nlohmann::json SlaveControl::passivityJson() const {
   return pc_ ? pc_->json() : nlohmann::json();
+}
+
+nlohmann::json SlaveControl::estimatorJson() const {
+  return estimator_ ? estimator_->json() : nlohmann::json();
 }
 
 }  // namespace tele::detail

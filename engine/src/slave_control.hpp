@@ -20,6 +20,7 @@
 
 #include "device_fault_watch.hpp"
 #include "passivity.hpp"
+#include "surface_estimator.hpp"
 #include "side_common.hpp"
 #include "slave_link.hpp"
 #include "tele/drivers/force_torque_sensor.hpp"
@@ -54,6 +55,8 @@ class SlaveControl {
   [[nodiscard]] nlohmann::json json() const;
   // The passivity controller's figures (tdpa), null otherwise.
   [[nodiscard]] nlohmann::json passivityJson() const;
+  // The surface estimator's figures (local_model), null otherwise.
+  [[nodiscard]] nlohmann::json estimatorJson() const;
 
  private:
   // The motion in progress, as reported to the master (MotionReportMsg).
@@ -97,7 +100,10 @@ class SlaveControl {
   Mailbox<Pose>& hand_;
   std::atomic<uint32_t>& applied_seq_;
   const Mailbox<net::EnergyMsg>& master_energy_;
-  std::unique_ptr<SlavePassivity> pc_;  // tdpa only
+  std::unique_ptr<SlavePassivity> pc_;  // tdpa and local_model (its fallback)
+  std::unique_ptr<SurfaceEstimator> estimator_;  // local_model only
+  bool master_direct_ = false;  // local_model: the master renders the measured force (fallback)
+  uint32_t model_seq_ = 0;
   const uint64_t fts_divider_;
   const uint64_t arm_state_divider_;
   DeviceFaultWatch arm_faults_;

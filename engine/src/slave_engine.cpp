@@ -296,8 +296,11 @@ nlohmann::json SlaveEngine::metrics() const {
   if (s.camera_thread) {
     j["camera_wake_latency_us"] = histogramJson(s.camera_thread->wakeLatencyNs().snapshot(), 1e3);
   }
-  if (s.p.control.architecture == ControlArchitecture::kTdpa) {
+  if (s.p.control.architecture != ControlArchitecture::kDirect) {
     j["tdpa"] = s.control.passivityJson();
+  }
+  if (s.p.control.architecture == ControlArchitecture::kLocalModel) {
+    j["local_model"] = s.control.estimatorJson();
   }
   if (s.host_driven) j["control_ticks"] = s.host_ticks.load();
   if (s.control_thread) {

@@ -504,6 +504,17 @@ void OperatorWindow::Impl::drawPanels(const WindowLayout& l) {
     }
     ImGui::Text("| refused %llu | discrepancy p95 %.1f mm",
                 static_cast<unsigned long long>(status.commands_refused), s.discrepancy_mm_p95);
+    ImGui::Text("control %s", enumName(status.architecture));
+    if (status.architecture == ControlArchitecture::kLocalModel) {
+      ImGui::SameLine();
+      if (status.model_fallback) {
+        ImGui::TextColored(stateColour(false), "estimate refused: measured force");
+      } else {
+        ImGui::Text("| surface %.0f N/m at z %.1f mm, confidence %.2f",
+                    status.model_stiffness_N_per_m, status.model_point.z() * 1e3,
+                    status.model_confidence);
+      }
+    }
     ImGui::Text("threading %s", enumName(status.threading));
     if (status.threading == ThreadingMode::kSingle) {
       ImGui::SameLine();
@@ -654,6 +665,16 @@ bool OperatorWindow::frame() {
     sv.force_N = live.ft_force_base_N;
   }
   sv.busy = m.have_status && m.status.sync.busy;
+  // The local model's surface, as the force is rendered from it.
+  sv.show_model =
+      m.have_status && m.status.architecture == ControlArchitecture::kLocalModel;
+  if (sv.show_model) {
+    // Drawn under the tool: the plane's point nearest the displayed tool point.
+    const Vec3& n = m.status.model_normal;
+    sv.model_point = tip - n.dot(tip - m.status.model_point) * n;
+    sv.model_normal = n;
+    sv.model_confidence = m.status.model_confidence;
+  }
   const Rect g = m.toGl(layout_.scene);
   m.scene->draw(sv, m.view, g.x, g.y, g.w, g.h);
   ImGui_ImplOpenGL3_RenderDrawData(ImGui::GetDrawData());

@@ -33,6 +33,9 @@ constexpr Rgba kBusyArmColour{0.55f, 0.58f, 0.65f, 1.0f};
 constexpr Rgba kGhostColour{0.6f, 0.85f, 0.9f, 0.35f};
 constexpr Rgba kTargetColour{0.2f, 0.85f, 0.3f, 1.0f};
 constexpr Rgba kContactColour{0.95f, 0.85f, 0.3f, 1.0f};
+// The local model's surface: 12 cm square, 1 mm thick, alpha from 0.2 (the prior) to 0.6.
+constexpr Rgba kModelColour{0.85f, 0.35f, 0.75f, 0.2f};
+constexpr float kModelHalfSideM = 0.06f;
 
 Rgba opaque(const std::array<float, 3>& c) {
   return {c[0], c[1], c[2], 1.0f};
@@ -271,6 +274,7 @@ struct SceneRenderer::Impl {
   Mesh cylinder = roundMesh(false);
   Mesh cone = roundMesh(true);
   Mesh sphere = sphereMesh();
+  Mesh cube;
   std::array<float, 5> link_radius_m{};
   // The vertex buffer's contents, kept on the CPU: the cell's boxes (uploaded once), then each
   // frame's opaque parts and its ghost. Sized in the constructor for the most a frame can hold.
@@ -330,11 +334,12 @@ SceneRenderer::SceneRenderer(const ArmGeometry& geometry, const WorkCell& cell)
   }
 
   // Room for the boxes and for the most a frame adds: the arm, the target, the contact marker,
-  // the arrow's shaft and head, and the ghost arm.
+  // the arrow's shaft and head, the ghost arm and the model's surface.
   const Mesh cube = cubeMesh();
+  s.cube = cube;
   const size_t arm = s.link_radius_m.size() * (s.cylinder.size() + s.sphere.size());
   s.vertices.resize(cell.boxes.size() * cube.size() + 2 * arm + 2 * s.sphere.size() +
-                    s.cylinder.size() + s.cone.size());
+                    s.cylinder.size() + s.cone.size() + cube.size());
   // The cell does not move: its boxes are placed once, at the front of the buffer.
   for (const Box& box : cell.boxes) {
     s.add(cube, scaledAt(box.center_base, box.half_extents_m.cast<float>()),
@@ -393,6 +398,16 @@ void SceneRenderer::draw(const SceneView& view, const OrbitCamera& camera, int x
   if (view.show_target) s.addSphere(view.target, 0.015f, kTargetColour);
   const size_t opaque_count = s.count;
   if (view.show_real) s.addArm(view.real_joints, kGhostColour);
+  if (view.show_model) {
+    Rgba c = kModelColour;
+    c[3] += 0.4f * static_cast<float>(std::clamp(view.model_confidence, 0.0, 1.0));
+    const Eigen::Quaternionf R =
+        Eigen::Quaternionf::FromTwoVectors(Vec3f::UnitZ(), view.model_normal.cast<float>());
+    s.add(s.cube,
+          {R * Vec3f(kModelHalfSideM, kModelHalfSideM, 0.0005f).asDiagonal(),
+           view.model_point.cast<float>()},
+          c);
+  }
   const size_t ghost_end = s.count;
   if (view.show_contact) {
     s.addSphere(view.contact_point, 0.012f, kContactColour);

@@ -81,6 +81,21 @@ DecodeError EnergyMsg::check() const noexcept {
   return ok(in_J) && ok(out_J) ? DecodeError::kOk : DecodeError::kOutOfRange;
 }
 
+DecodeError ModelUpdateMsg::check() const noexcept {
+  if (std::abs(normal.norm() - 1.0) > kUnitQuatTolerance) return DecodeError::kOutOfRange;
+  if (point.norm() > kMaxModelOffset_m) return DecodeError::kOutOfRange;
+  if (!(stiffness_N_per_m >= 0.0 && stiffness_N_per_m <= kMaxModelStiffness_N_per_m)) {
+    return DecodeError::kOutOfRange;
+  }
+  if (!(damping_Ns_per_m >= 0.0 && damping_Ns_per_m <= kMaxModelDamping_Ns_per_m)) {
+    return DecodeError::kOutOfRange;
+  }
+  if (!(confidence >= 0.0 && confidence <= 1.0) || !(force_N >= 0.0)) {
+    return DecodeError::kOutOfRange;
+  }
+  return DecodeError::kOk;
+}
+
 MsgType typeOf(const Payload& p) noexcept {
   return Protocol::typeOf(p);
 }

@@ -20,6 +20,8 @@ constexpr double kSlowHz = 0.3;        // the hand force's slow part: a 0.3 Hz l
 constexpr double kChatterHz = 50.0;    // above: chatter (a passivity controller's, say)
 constexpr double kEndS = 0.5;          // the session's end state: its last half second
 constexpr double kPressSettleS = 0.5;  // the press window starts this long into the phase
+// The settled figures: from this long after the tool's first contact in the press window.
+constexpr double kSettledAfterContactS = 2.0;
 constexpr double kMinHz = 0.2, kMaxHz = 50.0, kStepHz = 0.05;  // the oscillation's spectrum
 
 // The slave sample at or before t (samples in time order), index hint advanced.
@@ -257,6 +259,28 @@ nlohmann::json bilateralFigures(const Profile& p, const Vec3& p_home_base, doubl
   const Window w = pressWindow(master);
   if (w.start < 0) return j;
   std::vector<double> f_hand, f_err, travel, f_motor_z, f_slave, pen_slave;
+  // The rendered force (the device's, without the stylus's friction) against the scaled
+  // measured one; and the same figures once settled (kSettledAfterContactS after first contact).
+  std::vector<double> f_err_rendered, s_err, s_motor, s_travel, s_slave, s_pen;
+  // The same once settled against the slave's force when the hand's command of that moment got
+  // there (one link delay later): the local model's fidelity without the slave's transport lag.
+  std::vector<double> s_err_aligned;
+  const int64_t cmd_lag = msToNs(p.link.enabled ? p.link.to_slave.delay_ms : 0.0);
+  size_t hint_aligned = 0;
+  int64_t first_contact = -1;
+  // Hysteresis of the rendered force against the stylus's motion once settled, over whole cycles
+  // of a dynamic press (operator.push_swing): the net work the hand put into the device per
+  // cycle (0 for a spring, > 0 when the force lags the motion: the loop's area) and its share of
+  // all the work exchanged.
+  double net_in_J = 0.0, exchanged_J = 0.0;
+  const MasterPortSample* prev_in_window = nullptr;
+  int64_t cycles_from = -1;
+  // Whole cycles in what is left of the press after settling.
+  const double settled_s =
+      nsToS(w.end - w.start) - kSettledAfterContactS;  // at most: contact is within the window
+  const double cycles =
+      p.op.push_swing > 0.0 ? std::floor(std::max(0.0, settled_s) * p.op.push_hz) : 0.0;
+  const int64_t cycles_ns = cycles > 0.0 ? sToNs(cycles / p.op.push_hz) : (w.end - w.start);
   uint64_t losses = 0;
   bool was_contact = false, first = true;
   size_t hint = 0;
@@ -271,6 +295,27 @@ nlohmann::json bilateralFigures(const Profile& p, const Vec3& p_home_base, doubl
     f_err.push_back(a.f_on_hand_N.z() - fs * b->f_contact_N.z());
     f_slave.push_back(b->f_contact_N.z());
     pen_slave.push_back(b->penetration_m);
+    f_err_rendered.push_back(a.f_motor_N.z() - fs * b->f_contact_N.z());
+    if (first_contact >= 0 && a.t_ns >= first_contact + sToNs(kSettledAfterContactS)) {
+      if (cycles_from < 0) cycles_from = a.t_ns;
+      if (a.t_ns <= cycles_from + cycles_ns && prev_in_window != nullptr) {
+        const double work =
+            prev_in_window->f_motor_N.dot(a.p_stylus_m - prev_in_window->p_stylus_m);
+        net_in_J -= work;
+        exchanged_J += std::abs(work);
+      }
+      prev_in_window = &a;
+    }
+    if (first_contact < 0 && b->contact) first_contact = a.t_ns;
+    if (first_contact >= 0 && a.t_ns >= first_contact + sToNs(kSettledAfterContactS)) {
+      s_err.push_back(f_err_rendered.back());
+      s_err_aligned.push_back(a.f_motor_N.z() -
+                              fs * slaveAt(slave, a.t_ns + cmd_lag, hint_aligned)->f_contact_N.z());
+      s_motor.push_back(a.f_motor_N.z());
+      s_travel.push_back(travel.back());
+      s_slave.push_back(b->f_contact_N.z());
+      s_pen.push_back(b->penetration_m);
+    }
     if (!first && was_contact && !b->contact) ++losses;
     was_contact = b->contact;
     first = false;
@@ -307,8 +352,20 @@ nlohmann::json bilateralFigures(const Profile& p, const Vec3& p_home_base, doubl
       ++end_n;
     }
   }
+  const double k_meas_settled = stiffness(s_slave, s_pen) * fs * ps;
   j["transparency"] = {
       {"force_error_rms_N", rms(f_err)},
+      {"rendered_force_error_rms_N", rms(f_err_rendered)},
+      {"hysteresis_cycles", cycles},
+      {"hysteresis_mJ_per_cycle", net_in_J * 1e3 / std::max(1.0, cycles)},
+      {"hysteresis_ratio", exchanged_J > 0.0 ? net_in_J / exchanged_J : 0.0},
+      {"settled",
+       {{"samples", s_err.size()},
+        {"from_first_contact_s", kSettledAfterContactS},
+        {"rendered_force_error_rms_N", rms(s_err)},
+        {"rendered_force_error_aligned_rms_N", rms(s_err_aligned)},
+        {"felt_stiffness_N_per_mm", stiffness(s_motor, s_travel) * 1e-3},
+        {"measured_stiffness_N_per_mm", k_meas_settled * 1e-3}}},
       {"hand_force_mean_N", mean(f_hand)},
       {"felt_stiffness_N_per_mm", k_felt * 1e-3},
       {"measured_stiffness_N_per_mm", k_meas * 1e-3},

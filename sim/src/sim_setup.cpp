@@ -75,7 +75,34 @@ ScriptedOperatorParams scriptedOperatorParams(const Profile& p) {
   o.stylus.mass_kg = p.op.stylus_mass_kg;
   o.stylus.friction_N = p.op.stylus_friction_N;
   o.push_force_N = p.op.push_force_N;
+  o.push_swing = p.op.push_swing;
+  o.push_hz = p.op.push_hz;
   return o;
+}
+
+
+namespace {
+// Where world.block_height_m's block waits until it appears: far out of the arm's reach.
+const Vec3 kBlockAway(0.0, 0.0, -100.0);
+constexpr double kBlockHalfSideM = 0.05;
+}  // namespace
+
+WorkCell SimSlaveDevices::slaveCell(const Profile& p) {
+  WorkCell c = WorkCell::standard();
+  if (p.world.block_height_m > 0.0) {
+    c.boxes.push_back(Box{"block", kBlockAway,
+                          Vec3(kBlockHalfSideM, kBlockHalfSideM, 0.5 * p.world.block_height_m)});
+  }
+  return c;
+}
+
+// Real-time safe: moves a box the cell already has.
+void SimSlaveDevices::stepWorld(int64_t t_ns) noexcept {
+  if (block_height_m <= 0.0 || block_placed || t_ns < block_appears_ns) return;
+  block_placed = true;
+  // On the table top (z = 0) under the tool, wherever it is now.
+  const Vec3 tool = arm.state().X_base_hand.p;
+  cell.boxes.back().center_base = Vec3(tool.x(), tool.y(), 0.5 * block_height_m);
 }
 
 }  // namespace tele

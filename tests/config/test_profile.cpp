@@ -280,6 +280,11 @@ TEST_CASE("the contact keys moved to [world]; the bilateral keys load and are ch
   // Passivity control holds back a servo's setpoint; a planner has none.
   CHECK(contains(errorOf("[control]\narchitecture = \"tdpa\"\n"),
                  "key 'control.architecture' = \"tdpa\" needs slave.mode = \"servo\""));
+  CHECK(contains(errorOf("[control]\narchitecture = \"local_model\"\n"),
+                 "key 'control.architecture' = \"local_model\" needs slave.mode = \"servo\""));
+  CHECK(contains(errorOf("[control]\nmodel_min_stiffness_N_per_m = 5000.0\n"
+                         "model_max_stiffness_N_per_m = 4000.0\n"),
+                 "control.model_min_stiffness_N_per_m' must be below"));
   // A servo reports no motions for blocking to wait for.
   CHECK(contains(errorOf("[slave]\nmode = \"servo\"\n[sync]\nmode = \"blocking\"\n"),
                  "key 'sync.mode' = \"blocking\" needs slave.mode = \"planner\""));

@@ -149,27 +149,36 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
   // With a display (the operator window's path) the render stage publishes each frame to it; a
   // thread stands in for the window and takes them.
   // The MuJoCo arm in servo mode (physics on the control loop, setpoints every tick) in both
-  // modes too, with direct feedback and with passivity control on both ports; the operator's
-  // hand model runs in every configuration.
+  // modes too, with direct feedback, with passivity control on both ports and with the local
+  // model (the slave's estimator, the master's rendering); the operator's hand model runs in
+  // every configuration.
   struct Config {
     const char* mode;
     const char* sync;
     bool display;
     bool physics;
-    bool tdpa;
+    const char* architecture;
   };
   const Config configs[] = {
-      {"multi", "predictive", false, false, false}, {"single", "predictive", false, false, false},
-      {"multi", "blocking", false, false, false},   {"multi", "off", false, false, false},
-      {"multi", "predictive", true, false, false},  {"single", "predictive", true, false, false},
-      {"multi", "off", false, true, false},         {"single", "off", false, true, false},
-      {"multi", "off", false, true, true},          {"single", "predictive", false, true, true}};
-  for (const auto& [mode, sync, display, physics, tdpa] : configs) {
+      {"multi", "predictive", false, false, "direct"},
+      {"single", "predictive", false, false, "direct"},
+      {"multi", "blocking", false, false, "direct"},
+      {"multi", "off", false, false, "direct"},
+      {"multi", "predictive", true, false, "direct"},
+      {"single", "predictive", true, false, "direct"},
+      {"multi", "off", false, true, "direct"},
+      {"single", "off", false, true, "direct"},
+      {"multi", "off", false, true, "tdpa"},
+      {"single", "predictive", false, true, "tdpa"},
+      {"multi", "predictive", false, true, "local_model"},
+      {"single", "off", false, true, "local_model"}};
+  for (const auto& [mode, sync, display, physics, architecture] : configs) {
     CAPTURE(mode);
     CAPTURE(sync);
     CAPTURE(display);
     CAPTURE(physics);
-    CAPTURE(tdpa);
+    CAPTURE(architecture);
+    const std::string arch = architecture;
     test::rtGuardReset();
     std::vector<std::string> sets = {"log.level=off",
                                      std::string("threading.mode=") + mode,
@@ -181,7 +190,7 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     if (physics) {
       sets.insert(sets.end(), {"arm.model=mujoco", "slave.mode=servo", "sync.deadband_mm=0"});
     }
-    if (tdpa) sets.push_back("control.architecture=tdpa");
+    sets.push_back("control.architecture=" + arch);
     Session s(directProfile(sets), display);
     std::atomic<bool> window_open{display};
     std::thread window([&] {
@@ -211,9 +220,14 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     CHECK(m["frames_composed"].get<uint64_t>() > 0);
     if (display) CHECK(m["video"]["display"]["taken"].get<uint64_t>() > 0);
     // Passivity control ran on both sides: each heard the other's energies.
-    if (tdpa) {
+    if (arch != "direct") {
       CHECK(m["tdpa"]["energy_msgs"]["accepted"].get<uint64_t>() > 100);
       CHECK(s.slave.metrics()["tdpa"]["energy_msgs"]["accepted"].get<uint64_t>() > 100);
+    }
+    // The local model heard the slave's estimates.
+    if (arch == "local_model") {
+      CHECK(m["local_model"]["estimates"]["accepted"].get<uint64_t>() > 10);
+      CHECK(s.slave.metrics()["local_model"]["updates_sent"].get<uint64_t>() > 10);
     }
   }
 }

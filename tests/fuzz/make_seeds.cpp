@@ -181,7 +181,19 @@ void wireSeeds(Files& out) {
   ss.stops = 4;
   ss.refused = 12;
   out[dir + "safety_state"] = encoded(ss);
-  out[dir + "energy"] = encoded(EnergyMsg{3, 0.012, 0.004, 1'234'567'890});
+  out[dir + "energy"] = encoded(EnergyMsg{3, false, 0.012, 0.004, 1'234'567'890});
+  ModelUpdateMsg mu;
+  mu.estimate_seq = 12;
+  mu.episodes = 1;
+  mu.in_contact = true;
+  mu.touched = true;
+  mu.point = Vec3(0.4, 0.12, 0.0101);
+  mu.stiffness_N_per_m = 2667.0;
+  mu.damping_Ns_per_m = 30.0;
+  mu.confidence = 0.9;
+  mu.force_N = 0.5;
+  mu.sensed_ns = 1'234'567'890;
+  out[dir + "model_update"] = encoded(mu);
 }
 
 // A frame_reassembly input (see frame_reassembly.cpp for the layout).

@@ -199,6 +199,22 @@ ArmStateMsg sampleArmState() {
   return a;
 }
 
+ModelUpdateMsg sampleModelUpdate() {
+  ModelUpdateMsg u;
+  u.estimate_seq = 0x01020304u;
+  u.episodes = 7;
+  u.in_contact = true;
+  u.touched = true;
+  u.normal = Vec3(0.0, 0.6, 0.8);
+  u.point = Vec3(0.4, -0.125, 0.0125);
+  u.stiffness_N_per_m = 2666.5;
+  u.damping_Ns_per_m = 31.25;
+  u.confidence = 0.9375;
+  u.force_N = 0.75;
+  u.sensed_ns = 123'456'789LL;
+  return u;
+}
+
 // Offset of each kMotionReport field in the datagram.
 constexpr size_t kMrEvent = kHeaderSize + 0;
 constexpr size_t kMrReserved1 = kHeaderSize + 1;
@@ -296,7 +312,8 @@ TEST_CASE("every message type round-trips exactly") {
       sampleArmState(),
       EStopMsg{EStopAction::kClear, 0xCAFEF00Du},
       SafetyStateMsg{true, SafetyStop::kContact, 3, 4, 5},
-      EnergyMsg{9, 0.25, 0.125, 1'000'000'000'777},
+      EnergyMsg{9, true, 0.25, 0.125, 1'000'000'000'777},
+      sampleModelUpdate(),
   };
   for (const auto& p : payloads) {
     const auto b = encoded(p, 0xFFFFFFFEu, -7);
@@ -531,7 +548,7 @@ TEST_CASE("each kind of malformed datagram is rejected with its own reason") {
     b[5] = 200;
     CHECK(decodeBytes(b) == DecodeError::kUnknownType);
     // The gaps between the defined ranges and the first byte past them are unknown.
-    for (const int t : {9, 15, 21}) {
+    for (const int t : {10, 15, 21}) {
       CAPTURE(t);
       b[5] = static_cast<uint8_t>(t);
       CHECK(decodeBytes(b) == DecodeError::kUnknownType);
@@ -1436,29 +1453,79 @@ TEST_CASE("port energies round-trip with the documented layout; bad values are r
   CHECK(typeOf(EnergyMsg{}) == MsgType::kEnergy);
   CHECK(payloadSize(MsgType::kEnergy) == EnergyMsg::kSize);
   CHECK(EnergyMsg::kSize == 32);
-  const EnergyMsg e{0xA1A2A3A4u, 1.5, 0.25, -12};
+  const EnergyMsg e{0xA1A2A3A4u, true, 1.5, 0.25, -12};
   const auto b = encoded(e, 3, 4);
   REQUIRE(b.size() == kHeaderSize + EnergyMsg::kSize);
   CHECK(b[5] == 8);
   CHECK(getU32(b, kHeaderSize) == 0xA1A2A3A4u);
-  CHECK(getU32(b, kHeaderSize + 4) == 0);
+  CHECK(getU32(b, kHeaderSize + 4) == 1);  // direct_feedback, then three reserved bytes
   Message m;
   REQUIRE(decode(b, m) == DecodeError::kOk);
   const auto& d = std::get<EnergyMsg>(m.payload);
   CHECK(d.epoch == e.epoch);
+  CHECK(d.direct_feedback);
   CHECK(d.in_J == 1.5);
   CHECK(d.out_J == 0.25);
   CHECK(d.port_ns == -12);
   // Energies are cumulative amounts: never negative, never beyond any session's, always finite.
   for (const double bad : {-1e-9, kMaxPortEnergy_J * 2.0}) {
     CAPTURE(bad);
-    CHECK(decodeBytes(encoded(EnergyMsg{1, bad, 0.0, 0})) == DecodeError::kOutOfRange);
-    CHECK(decodeBytes(encoded(EnergyMsg{1, 0.0, bad, 0})) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(EnergyMsg{1, false, bad, 0.0, 0})) == DecodeError::kOutOfRange);
+    CHECK(decodeBytes(encoded(EnergyMsg{1, false, 0.0, bad, 0})) == DecodeError::kOutOfRange);
   }
   for (const double bad : {std::nan(""), static_cast<double>(INFINITY)}) {
-    CHECK(decodeBytes(encoded(EnergyMsg{1, bad, 0.0, 0})) == DecodeError::kNonFinite);
+    CHECK(decodeBytes(encoded(EnergyMsg{1, false, bad, 0.0, 0})) == DecodeError::kNonFinite);
   }
+  auto f = b;
+  f[kHeaderSize + 4] = 2;  // the flag is 0 or 1
+  CHECK(decodeBytes(f) == DecodeError::kOutOfRange);
   auto r = b;
   r[kHeaderSize + 5] = 1;  // a reserved byte
+  CHECK(decodeBytes(r) == DecodeError::kBadFlags);
+}
+
+TEST_CASE("surface estimates round-trip with the documented layout; bad values are refused") {
+  CHECK(typeOf(ModelUpdateMsg{}) == MsgType::kModelUpdate);
+  CHECK(payloadSize(MsgType::kModelUpdate) == ModelUpdateMsg::kSize);
+  CHECK(ModelUpdateMsg::kSize == 104);
+  const ModelUpdateMsg u = sampleModelUpdate();
+  const auto b = encoded(u, 3, 4);
+  REQUIRE(b.size() == kHeaderSize + ModelUpdateMsg::kSize);
+  CHECK(b[5] == 9);
+  CHECK(getU32(b, kHeaderSize) == u.estimate_seq);
+  CHECK(getU32(b, kHeaderSize + 4) == u.episodes);
+  Message m;
+  REQUIRE(decode(b, m) == DecodeError::kOk);
+  const auto& d = std::get<ModelUpdateMsg>(m.payload);
+  CHECK(d.in_contact);
+  CHECK(d.touched);
+  CHECK(d.normal == u.normal);
+  CHECK(d.point == u.point);
+  CHECK(d.stiffness_N_per_m == u.stiffness_N_per_m);
+  CHECK(d.damping_Ns_per_m == u.damping_Ns_per_m);
+  CHECK(d.confidence == u.confidence);
+  CHECK(d.force_N == u.force_N);
+  CHECK(d.sensed_ns == u.sensed_ns);
+  // Out of physical bounds: refused before the master sees it.
+  const auto refused = [&](auto mutate) {
+    ModelUpdateMsg x = u;
+    mutate(x);
+    return decodeBytes(encoded(x));
+  };
+  CHECK(refused([](ModelUpdateMsg& x) { x.normal = Vec3(0, 0, 2); }) == DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.point = Vec3(0, 11.0, 0); }) == DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = -1.0; }) ==
+        DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = 2e6; }) ==
+        DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.damping_Ns_per_m = -0.5; }) ==
+        DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.confidence = 1.5; }) == DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.force_N = -1.0; }) == DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = std::nan(""); }) ==
+        DecodeError::kNonFinite);
+  CHECK(refused([](ModelUpdateMsg& x) { x.normal.x() = INFINITY; }) == DecodeError::kNonFinite);
+  auto r = b;
+  r[kHeaderSize + 12] = 1;  // a reserved byte
   CHECK(decodeBytes(r) == DecodeError::kBadFlags);
 }

@@ -146,6 +146,20 @@ std::vector<std::pair<std::string, Message>> samples() {
   as.motion_id = 42;
   as.moving = true;
   add("arm_state", as);
+  add("energy", EnergyMsg{0xA1A2A3A4u, true, 1.5, 0.25, -12});
+  ModelUpdateMsg mu;
+  mu.estimate_seq = 77;
+  mu.episodes = 3;
+  mu.in_contact = true;
+  mu.touched = true;
+  mu.normal = Vec3(0.6, 0.0, 0.8);
+  mu.point = Vec3(0.4, 0.1, 0.0125);
+  mu.stiffness_N_per_m = 2667.0;
+  mu.damping_Ns_per_m = 30.5;
+  mu.confidence = 0.875;
+  mu.force_N = 1.25;
+  mu.sensed_ns = 9'876'543'210LL;
+  add("model_update", mu);
   return s;
 }
 

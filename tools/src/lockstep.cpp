@@ -82,6 +82,7 @@ LockstepResult runLockstep(const Profile& profile, const LockstepOptions& o) {
     clock.set(t);
     events += network.deliverDue(t);
     if (next_slave <= t) {
+      slave_devices.stepWorld(t - o.start_ns);
       slave.tick(t);
       next_slave += slave_period;
       ++events;
@@ -101,9 +102,11 @@ LockstepResult runLockstep(const Profile& profile, const LockstepOptions& o) {
   r.network = network.metrics();
   if (const MujocoArm* physics = slave_devices.physics()) r.slave["physics"] = physics->json();
   if (o.bilateral) {
-    // The surface pressed is the table's top, the base plane z = 0 (WorkCell::standard()).
+    // The surface pressed is the table's top, the base plane z = 0 (WorkCell::standard()), or
+    // the block's once it is there.
     const Vec3 home = slave_devices.arm.homePose().p;
-    r.master["bilateral"] = bilateralFigures(p, home, 0.0, *master_log, *slave_log);
+    const double surface_z = slave_devices.block_placed ? p.world.block_height_m : 0.0;
+    r.master["bilateral"] = bilateralFigures(p, home, surface_z, *master_log, *slave_log);
     // The passivity controllers' own figures beside the physical ones (tdpa).
     if (r.master.contains("tdpa")) {
       r.master["bilateral"]["tdpa"] = {{"master", r.master["tdpa"]}, {"slave", r.slave["tdpa"]}};

@@ -42,8 +42,9 @@ enum class OperatorTask : uint8_t { kPickAndPlace, kPress };
 enum class SlaveMode : uint8_t { kPlanner, kServo };
 
 // The bilateral control architecture (control.architecture): direct position forward, measured
-// force back; the same with time-domain passivity control on both ports (docs/passivity.md).
-enum class ControlArchitecture : uint8_t { kDirect, kTdpa };
+// force back; the same with time-domain passivity control on both ports (docs/passivity.md); force
+// rendered on the master from a local model of the surface the slave estimates (docs/local-model.md).
+enum class ControlArchitecture : uint8_t { kDirect, kTdpa, kLocalModel };
 
 // A side's view of its link: nothing heard yet, heard within safety.link_timeout_ms, or not.
 enum class LinkState : uint8_t { kConnecting, kUp, kDown };
@@ -76,7 +77,7 @@ struct EnumNames<SlaveMode> {
 };
 template <>
 struct EnumNames<ControlArchitecture> {
-  static constexpr std::array kNames{"direct", "tdpa"};
+  static constexpr std::array kNames{"direct", "tdpa", "local_model"};
 };
 template <>
 struct EnumNames<LinkState> {

@@ -210,11 +210,26 @@ struct WorldConfig {
   double surface_damping_Ns_per_m = 30.0;
   double friction = 0.3;  // Coulomb coefficient
   double tip_radius_m = 0.01;
+  // A block (10x10 cm, this tall; 0: none) placed on the table under the tool this long into a
+  // lockstep session (tele-lockstep, tele-stability): a surface the master's prior does not have.
+  double block_height_m = 0.0;
+  double block_appears_s = 3.0;
 };
 
 // The bilateral control architecture (docs/bilateral.md).
 struct ControlConfig {
   ControlArchitecture architecture = ControlArchitecture::kDirect;
+  // local_model: the master's prior of the surface's stiffness (its geometry is the VR work
+  // cell's table), the stiffnesses it accepts from the slave's estimates (others are refused and
+  // the master falls back to passivity-controlled direct feedback), and the time constant over
+  // which it blends an estimate in.
+  double model_prior_stiffness_N_per_m = 1000.0;
+  double model_min_stiffness_N_per_m = 20.0;
+  double model_max_stiffness_N_per_m = 20000.0;
+  double model_blend_s = 0.1;
+  // The most the blend may change the model's force on the tool per second (N/s, slave units):
+  // an estimate that differs comes in without a step the operator feels.
+  double model_force_rate_N_per_s = 10.0;
 };
 
 struct FtsConfig {
@@ -243,6 +258,10 @@ struct OperatorConfig {
   double hand_damping_Ns_per_m = 0.0;
   double hand_stiffness_N_per_m = 0.0;
   double push_force_N = 0.5;  // intended push into the surface while pressing (stylus side)
+  // A dynamic press: once pressing, the intended push swings by this fraction of push_force_N
+  // about it, sinusoidally at push_hz (0: a steady push).
+  double push_swing = 0.0;
+  double push_hz = 1.0;
   // The simulated stylus (operator.stylus.*; Touch-class figures, docs/bilateral.md).
   double stylus_mass_kg = 0.045;
   double stylus_friction_N = 0.26;

@@ -72,6 +72,15 @@ struct MasterStatus {
   bool estop_engaged = false;            // the slave's latched e-stop, as it reports it
   uint64_t slave_safety_stops = 0;       // the slave held the arm for safety this often (wraps)
   std::string slave_last_stop = "none";  // why it last did (net::safetyStopName)
+  ControlArchitecture architecture = ControlArchitecture::kDirect;
+  // local_model: the surface the force is rendered from (base frame, on the surface: the tool
+  // tip's radius below the plane its centre meets), its stiffness, the slave's confidence in the
+  // estimate, and whether the master renders the measured force instead (an estimate refused).
+  Vec3 model_point = Vec3::Zero();
+  Vec3 model_normal = Vec3::UnitZ();
+  double model_stiffness_N_per_m = 0.0;
+  double model_confidence = 0.0;
+  bool model_fallback = false;
 };
 
 class MasterEngine {

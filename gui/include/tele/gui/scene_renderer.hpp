@@ -43,6 +43,13 @@ struct SceneView {
   double arrow_m_per_N = 0.02;
   // Blocking mode's busy state: the VR arm is tinted while the system is busy.
   bool busy = false;
+  // control.architecture = "local_model": the surface the force is rendered from, a translucent
+  // square through `model_point` (on the surface) across `model_normal`, more opaque as the
+  // estimate's confidence (0..1) grows.
+  bool show_model = false;
+  Vec3 model_point = Vec3::Zero();
+  Vec3 model_normal = Vec3::UnitZ();
+  double model_confidence = 0.0;
 };
 
 // A camera orbiting a focus point: yaw about the base z axis (0: looking along +y, from the

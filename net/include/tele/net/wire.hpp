@@ -71,6 +71,10 @@ inline constexpr int16_t kMaxCameraZoomSteps = 100;
 inline constexpr int16_t kMaxCameraPanTiltSteps = 1000;
 // Largest cumulative port energy an EnergyMsg may carry (J): far beyond any session's.
 inline constexpr double kMaxPortEnergy_J = 1e6;
+// Bounds of a ModelUpdateMsg's surface: stiffness (N/m), damping (N*s/m), |point| (m).
+inline constexpr double kMaxModelStiffness_N_per_m = 1e6;
+inline constexpr double kMaxModelDamping_Ns_per_m = 1e4;
+inline constexpr double kMaxModelOffset_m = 10.0;
 // Highest frame rate a CameraStateMsg may report (frames/s).
 inline constexpr float kMaxCameraFps = 1000.0f;
 // Longest (re)plan distance a MotionReportMsg may report (mm); far beyond any arm's reach.
@@ -87,6 +91,7 @@ enum class MsgType : uint8_t {
   kEStop = 6,           // master -> slave: engage or clear the latched emergency stop
   kSafetyState = 7,     // slave -> master: e-stop state, the last safety stop, counts
   kEnergy = 8,          // both ways: the sender's port energies (passivity control)
+  kModelUpdate = 9,     // slave -> master: the estimated surface (control.architecture local_model)
   kVideoFragment = 16,  // slave -> master: a slice of one encoded camera frame
   kCameraControl = 17,  // master -> slave: one camera control (zoom, pan/tilt, follow-hand)
   kCameraState = 18,    // slave -> master: what the camera is doing now
@@ -478,14 +483,18 @@ struct EnergyMsg {
   static constexpr MsgType kType = MsgType::kEnergy;
   static constexpr size_t kSize = 32;
   uint32_t epoch = 0;
+  // From a local_model master: it renders the measured force (its model was refused), so the
+  // slave's passivity controller holds its setpoint back as under tdpa.
+  bool direct_feedback = false;
   double in_J = 0.0;    // energy into the channel at the sender's port (0..kMaxPortEnergy_J)
   double out_J = 0.0;   // energy out of the channel at the sender's port (0..kMaxPortEnergy_J)
   int64_t port_ns = 0;  // sender's clock: the tick the energies are from
 
   template <class Io, class Self>
   static void fields(Io& io, Self& m) {
-    io.u32(m.epoch);    //  0  4
-    io.reserved(4);     //  4  4
+    io.u32(m.epoch);              //  0  4
+    io.flag(m.direct_feedback);   //  4  1
+    io.reserved(3);               //  5  3
     io.f64(m.in_J);     //  8  8
     io.f64(m.out_J);    // 16  8
     io.i64(m.port_ns);  // 24  8
@@ -493,10 +502,50 @@ struct EnergyMsg {
   [[nodiscard]] DecodeError check() const noexcept;
 };
 
+// The surface the tool touches as the slave estimates it (control.architecture = "local_model",
+// docs/local-model.md), slave -> master on the control socket: the plane through `point` with the
+// unit outward normal n (base frame; the plane the tool's centre meets, a tip radius off the
+// surface) and the contact law f = stiffness * depth + damping * depth rate along n, depth =
+// n.(point - x) for the tool's centre x. Sent at most every 10 ms while the
+// estimate moves, every 100 ms otherwise; estimate_seq grows with each estimate, so that a late
+// one (older than what the master holds) is dropped.
+struct ModelUpdateMsg {
+  static constexpr MsgType kType = MsgType::kModelUpdate;
+  static constexpr size_t kSize = 104;
+  uint32_t estimate_seq = 0;
+  uint32_t episodes = 0;  // contact episodes the estimator has seen
+  bool in_contact = false;
+  bool touched = false;  // the estimate is from contact (else the master keeps its prior's law)
+  Vec3 normal = Vec3::UnitZ();
+  Vec3 point = Vec3::Zero();        // |v| <= kMaxModelOffset_m; near the contact
+  double stiffness_N_per_m = 0.0;   // 0..kMaxModelStiffness_N_per_m
+  double damping_Ns_per_m = 0.0;    // 0..kMaxModelDamping_Ns_per_m
+  double confidence = 0.0;          // 0..1: 1 - the stiffness's relative standard error
+  double force_N = 0.0;             // the contact force along n at sensing (>= 0)
+  int64_t sensed_ns = 0;            // slave clock: the FT sample the estimate includes last
+
+  template <class Io, class Self>
+  static void fields(Io& io, Self& m) {
+    io.u32(m.estimate_seq);         //  0  4
+    io.u32(m.episodes);             //  4  4
+    io.flag(m.in_contact);          //  8  1
+    io.flag(m.touched);             //  9  1
+    io.reserved(6);                 // 10  6
+    io.vec3(m.normal);              // 16 24
+    io.vec3(m.point);               // 40 24
+    io.f64(m.stiffness_N_per_m);    // 64  8
+    io.f64(m.damping_Ns_per_m);     // 72  8
+    io.f64(m.confidence);           // 80  8
+    io.f64(m.force_N);              // 88  8
+    io.i64(m.sensed_ns);            // 96  8
+  }
+  [[nodiscard]] DecodeError check() const noexcept;
+};
+
 // New alternatives are appended, so that the index of each existing one stays.
 using Payload = std::variant<CommandMsg, FtSampleMsg, HeartbeatMsg, ClockPingMsg, ClockPongMsg,
                              VideoFragmentMsg, CameraControlMsg, CameraStateMsg, MotionReportMsg,
-                             ArmStateMsg, EStopMsg, SafetyStateMsg, EnergyMsg>;
+                             ArmStateMsg, EStopMsg, SafetyStateMsg, EnergyMsg, ModelUpdateMsg>;
 
 struct Message {
   Header header;

@@ -59,6 +59,8 @@ struct ScriptedOperatorParams {
   std::optional<HandParams> hand;  // none: the stylus is the scripted position
   StylusParams stylus;
   double push_force_N = 0.5;   // intended push into the surface while pressing (device frame)
+  double push_swing = 0.0;     // a dynamic press: the push swings by this fraction about it
+  double push_hz = 1.0;        // at this frequency, from the press waypoint on
   double press_dwell_s = 4.0;  // the press task's press
 };
 

@@ -35,7 +35,9 @@ std::unique_ptr<ForceTorqueSensor> makeSimFts(const Profile& p, RobotArm& arm,
 // arm from the mirror's view on its own thread.
 struct SimSlaveDevices {
   explicit SimSlaveDevices(const Profile& p)
-      : cell(WorkCell::standard()),
+      : cell(slaveCell(p)),
+        block_height_m(p.world.block_height_m),
+        block_appears_ns(sToNs(p.world.block_appears_s)),
         arm_owned(makeSimArm(p, cell)),
         arm(*arm_owned),
         mirrored(arm),
@@ -46,7 +48,18 @@ struct SimSlaveDevices {
   [[nodiscard]] MujocoArm* physics() const noexcept {
     return dynamic_cast<MujocoArm*>(arm_owned.get());
   }
+  // world.block_height_m: at `t_ns` since the session began (the caller's count: the lockstep
+  // loop's), once past world.block_appears_s, the block is placed on the table under the tool.
+  // The cell is read by the arm, the sensor and the camera: call it where they run.
+  void stepWorld(int64_t t_ns) noexcept;
+
+  // The standard cell, with world.block_height_m's block out of reach until it appears.
+  static WorkCell slaveCell(const Profile& p);
+
   WorkCell cell;
+  const double block_height_m;
+  const int64_t block_appears_ns;
+  bool block_placed = false;
   std::unique_ptr<RobotArm> arm_owned;
   RobotArm& arm;
   MirroredArm mirrored;
