@@ -298,8 +298,11 @@ int main(int argc, char** argv) {
       const tele::tools::StabilityPrediction pred = tele::tools::predictStability(loop);
       const bool model_stable = tele::tools::predictedStable(loop, pt.delay_ms * 1e-3);
       const double losses = tele::tools::median(pt.losses);
-      const bool stable = tele::tools::median(pt.gen_max) < kGeneratedLimitJ &&
-                          tele::tools::median(pt.osc) < kOscillationLimitN && losses < 0.5;
+      // A dynamic press (operator.push_swing) swings the force on purpose: its verdict is the
+      // energy's and the contact's only.
+      const bool calm = p.op.push_swing > 0.0 || tele::tools::median(pt.osc) < kOscillationLimitN;
+      const bool stable =
+          tele::tools::median(pt.gen_max) < kGeneratedLimitJ && calm && losses < 0.5;
       // The model is of direct feedback.
       if (p.control.architecture == tele::ControlArchitecture::kDirect) {
         agree += stable == model_stable ? 1 : 0;

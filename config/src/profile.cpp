@@ -757,6 +757,12 @@ void validate(const Profile& p, const std::string& where) {
                       ": key 'control.model_min_stiffness_N_per_m' must be below "
                       "control.model_max_stiffness_N_per_m");
   }
+  if (p.control.model_prior_stiffness_N_per_m < p.control.model_min_stiffness_N_per_m ||
+      p.control.model_prior_stiffness_N_per_m > p.control.model_max_stiffness_N_per_m) {
+    throw ConfigError(where +
+                      ": key 'control.model_prior_stiffness_N_per_m' must lie within "
+                      "control.model_min_stiffness_N_per_m and model_max_stiffness_N_per_m");
+  }
   // Blocking waits for each motion's report; a servo streams setpoints and reports no motions.
   if (p.slave.mode == SlaveMode::kServo && p.sync.mode == SyncMode::kBlocking) {
     throw ConfigError(where +

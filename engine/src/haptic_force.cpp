@@ -19,6 +19,7 @@ HapticForce::HapticForce(const Profile& p, double device_max_N, int64_t period_n
                          Mailbox<HapticLive>& live, RtLog& log)
     : stale_ns_(msToNs(p.safety.ft_stale_ms)),
       max_rate_N_per_s_(p.master.max_force_rate_N_per_s),
+      switch_rate_N_per_s_(p.control.model_force_rate_N_per_s * p.master.force_scale),
       dt_s_(static_cast<double>(period_ns) * 1e-9),
       in_(in),
       clock_(clock),
@@ -60,7 +61,7 @@ int64_t HapticForce::tick(const TickInfo& t, bool device_ok, HapticDevice& dev,
   }
   // A sample older than safety.ft_stale_ms is no longer the robot's state: fade it out, at the
   // rate limit or faster, so that the force is zero within kFadeS.
-  if (have_sample_ && now - newest_.arrival_ns > stale_ns_) {
+  if (have_sample_ && now - newest_.arrival_ns > stale_ns_ && !local_) {
     have_sample_ = false;
     fading_ = true;
     stale_at_ns_ = newest_.arrival_ns + stale_ns_;
@@ -90,6 +91,15 @@ int64_t HapticForce::tick(const TickInfo& t, bool device_ok, HapticDevice& dev,
     const double max_step = max_rate_N_per_s_ * dt_s_;
     if (max_rate_N_per_s_ > 0.0 && step.norm() > max_step) {
       f = f_prev_ + step * (max_step / step.norm());
+    }
+    if (switching_) {
+      const Vec3 d = f - f_prev_;
+      const double max_switch = switch_rate_N_per_s_ * dt_s_;
+      if (d.norm() > max_switch) {
+        f = f_prev_ + d * (max_switch / d.norm());
+      } else {
+        switching_ = false;
+      }
     }
     f = pc_->tick(p_stylus, f, device_ok);
   }

@@ -69,7 +69,10 @@ class HapticForce {
   // control.architecture = "local_model", before each tick: `on`, the next tick renders `f_base`
   // (the local model's force on the tool, base frame, slave units) instead of the newest FT
   // sample, through the same mapping; a stale FT stream does not fade it (the model is local).
+  // A switch between the model's force and the measured one (the fallback, and back) goes at
+  // control.model_force_rate_N_per_s (scaled to the device), as the model's own changes do.
   void renderLocal(bool on, const Vec3& f_base) noexcept {
+    if (on != local_) switching_ = true;
     local_ = on;
     f_local_ = f_base;
   }
@@ -100,6 +103,7 @@ class HapticForce {
 
   const int64_t stale_ns_;
   const double max_rate_N_per_s_;
+  const double switch_rate_N_per_s_;  // device frame
   const double dt_s_;
   SpscRing<FtArrival>& in_;
   const Mailbox<net::ClockEstimate>& clock_;
@@ -108,6 +112,7 @@ class HapticForce {
   DeviceFaultWatch write_faults_;
   MasterPassivity* pc_ = nullptr;
   bool local_ = false;
+  bool switching_ = false;  // between the model's force and the measured: at switch_rate
   Vec3 f_local_ = Vec3::Zero();
 
   // The haptic thread's.

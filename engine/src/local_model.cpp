@@ -18,6 +18,9 @@ constexpr double kConvergedTolerance = 0.2;
 constexpr double kConvergedPlaneM = 0.001;
 constexpr double kConvergedConfidence = 0.8;
 constexpr double kDepthRateHz = 50.0;
+// The most damping an estimate may have (N*s/m): far above a real surface's, far below what
+// would make the rendered damper active at the haptic rate.
+constexpr double kMaxDampingNs_per_m = 300.0;
 
 }  // namespace
 
@@ -37,14 +40,16 @@ LocalModel::LocalModel(const Profile& p) noexcept
 }
 
 LocalModel::Offer LocalModel::offer(const net::ModelUpdateMsg& m, int64_t now) noexcept {
-  if (have_seq_ && net::seqDiff(m.estimate_seq, seq_) <= 0) {
+  // Far behind what is held: a restarted slave's estimates, whose count began again.
+  const int32_t ahead = have_seq_ ? net::seqDiff(m.estimate_seq, seq_) : 1;
+  if (ahead <= 0 && ahead > -net::kModelRestartBehind) {
     bump(stale_);
     return Offer::kStale;
   }
   have_seq_ = true;
   seq_ = m.estimate_seq;
-  if (m.touched &&
-      !(m.stiffness_N_per_m >= k_min_ && m.stiffness_N_per_m <= k_max_)) {
+  if (m.touched && (!(m.stiffness_N_per_m >= k_min_ && m.stiffness_N_per_m <= k_max_) ||
+                    m.damping_Ns_per_m > kMaxDampingNs_per_m)) {
     bump(refused_);
     fallback_ = true;
     return Offer::kRefused;

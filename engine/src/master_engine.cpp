@@ -27,7 +27,7 @@ MasterEngine::Impl::Impl(const Profile& profile, HapticDevice& device)
     const bool model = p.control.architecture == ControlArchitecture::kLocalModel;
     passivity = std::make_unique<detail::MasterPassivity>(detail::MasterPassivity::Params{
         p.master.position_scale, p.master.force_scale, static_cast<double>(period_ns) * 1e-9,
-        30.0, model ? kModelDebtDamping_Ns_per_m : 0.0});
+        detail::MasterPassivity::Params{}.velocity_hz, model ? kModelDebtDamping_Ns_per_m : 0.0});
     force.usePassivity(passivity.get());
   }
   if (p.control.architecture == ControlArchitecture::kLocalModel) {
@@ -85,11 +85,7 @@ int64_t MasterEngine::Impl::hapticTick(const TickInfo& t) noexcept {
   }
   if (passivity) {
     net::EnergyMsg e;
-    const uint64_t v = slave_energy.version();
-    if (v != energy_version && slave_energy.read(e)) {
-      energy_version = v;
-      passivity->remote(e.epoch, e.in_J, e.out_J);
-    }
+    if (slave_energy.readNew(energy_version, e)) passivity->remote(e.epoch, e.in_J, e.out_J);
     if (!energy_silence_logged && !local_model &&
         passivity->ticksWithoutRemote() > kEnergySilenceTicks) {
       energy_silence_logged = true;
@@ -101,13 +97,14 @@ int64_t MasterEngine::Impl::hapticTick(const TickInfo& t) noexcept {
   }
   if (local_model) {
     net::ModelUpdateMsg m;
-    const uint64_t v = slave_model.version();
-    if (v != model_version && slave_model.read(m)) {
-      model_version = v;
-      (void)local_model->offer(m, now);
+    if (slave_model.readNew(model_version, m)) (void)local_model->offer(m, now);
+    // A refused estimate: the measured force under the slave's energies' budget, as tdpa. Each
+    // switch is a new epoch: the two budgets account for different ports' flows.
+    if (passivity->localBudget() == local_model->fallback()) {
+      passivity->useLocalBudget(!local_model->fallback());
+      energy_epoch = detail::nextEpoch(energy_epoch);
+      passivity->restart(energy_epoch, hs.X_device_stylus.p);
     }
-    // A refused estimate: the measured force under the slave's energies' budget, as tdpa.
-    passivity->useLocalBudget(!local_model->fallback());
     force.renderLocal(!local_model->fallback(), local_model->force(s.target.p, s.anchored, now));
   }
   if (s.anchored) {

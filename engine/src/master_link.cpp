@@ -95,7 +95,16 @@ void MasterLink::onDatagram(std::span<const uint8_t> d, const net::PeerAddress& 
   } else if (const auto* e = std::get_if<net::EnergyMsg>(&m.payload)) {
     sinks_.energy.write(*e);
   } else if (const auto* mu = std::get_if<net::ModelUpdateMsg>(&m.payload)) {
-    sinks_.model.write(*mu);
+    // Only an estimate newer than the last handed over (or a restarted slave's, far behind)
+    // replaces it: the mailbox keeps one, and a late one must not overwrite a newer.
+    const int32_t ahead = have_model_seq_ ? net::seqDiff(mu->estimate_seq, model_seq_) : 1;
+    if (ahead <= 0 && ahead > -net::kModelRestartBehind) {
+      bump(model_updates_late_);
+    } else {
+      have_model_seq_ = true;
+      model_seq_ = mu->estimate_seq;
+      sinks_.model.write(*mu);
+    }
   } else if (const auto* ss = std::get_if<net::SafetyStateMsg>(&m.payload)) {
     safety_state_.write(*ss);
     estop_reported_.store(ss->estop_engaged, std::memory_order_relaxed);
@@ -177,6 +186,7 @@ nlohmann::json MasterLink::json(int64_t now_ns) const {
   return {{"ft_ring_overflow", ft_ring_overflow_.load()},
           {"estop_requests", estop_requests_.load()},
           {"estop_resends", estop_resends_.load()},
+          {"model_updates_late", model_updates_late_.load()},
           {"rejected", rejectsJson(rejects_, wrong_direction_.load(), unexpected_peer_.load(),
                                    ft_stream_.outOfOrder())},
           {"link",

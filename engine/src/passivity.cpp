@@ -114,7 +114,9 @@ Vec3 MasterPassivity::tick(const Vec3& p_stylus, const Vec3& f, bool p_valid) no
     // A damper along the predicted motion taking exactly the excess: (f - a v).v dt = budget;
     // or, bounded (local_model), as much of it as the bound takes this tick.
     double a = (predicted - budget) / (v2 * dt * to_slave_);
-    if (params_.max_damping_Ns_per_m > 0.0) a = std::min(a, params_.max_damping_Ns_per_m);
+    if (local_budget_ && params_.max_damping_Ns_per_m > 0.0) {
+      a = std::min(a, params_.max_damping_Ns_per_m);
+    }
     out = f - a * v_;
     dissipated_J_.store(dissipated_J_.load(std::memory_order_relaxed) + a * v2 * dt * to_slave_,
                         std::memory_order_relaxed);

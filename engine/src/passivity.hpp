@@ -109,7 +109,9 @@ class MasterPassivity {
   // local_model: the budget is the energy the hand put into the local model (its own port's
   // input), so that the model, whatever its updates, gives back no more than it was given.
   // Otherwise (and in local_model's fallback) the slave port's input. Real-time safe.
+  // The damper's bound (Params::max_damping_Ns_per_m) applies with the local budget only.
   void useLocalBudget(bool local) noexcept { local_budget_ = local; }
+  [[nodiscard]] bool localBudget() const noexcept { return local_budget_; }
   // Haptic ticks since restart() without the slave's energies of this epoch (a slave that does
   // not run tdpa sends none).
   [[nodiscard]] uint64_t ticksWithoutRemote() const noexcept { return without_remote_; }

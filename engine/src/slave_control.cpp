@@ -228,11 +228,10 @@ void SlaveControl::sendToMaster(const net::Payload& payload, std::atomic<uint64_
 // Real-time safe.
 void SlaveControl::observePort(const ArmState& st) noexcept {
   net::EnergyMsg e;
-  const uint64_t v = master_energy_.version();
-  if (v != energy_version_ && master_energy_.read(e)) {
-    energy_version_ = v;
+  if (master_energy_.readNew(energy_version_, e)) {
     pc_->remote(e.epoch, e.in_J, e.out_J, st.X_base_hand.p);
-    master_direct_ = e.direct_feedback;
+    // Only the epoch the controller holds says how the master renders.
+    if (pc_->started() && e.epoch == pc_->epoch()) master_direct_ = e.direct_feedback;
   }
   pc_->observe(f_env_base_, st.X_base_hand.p);
 }

@@ -14,6 +14,7 @@ namespace {
 // They also bound the covariance from above.
 const Eigen::Vector3d kP0{5000.0 * 5000.0, 100.0 * 100.0, 1.0};
 constexpr double kEpisodeWidening = 100.0;
+constexpr double kGapS = 0.1;  // samples further apart than this: a gap, no rate across it
 constexpr double kMinResidualVar = 1e-4;  // (0.01 N)^2: below any sensor's noise
 
 double lowpassAlpha(double hz, double dt) {
@@ -41,14 +42,22 @@ double SurfaceEstimator::confidence() const noexcept {
 
 // Real-time safe.
 void SurfaceEstimator::observe(const Vec3& f_env, const Vec3& p_tool, int64_t sensed_ns) noexcept {
+  // A reading that is not a number is no measurement.
+  if (!f_env.allFinite() || !p_tool.allFinite()) {
+    bump(rejected_);
+    return;
+  }
+  bool gap = !have_prev_;
   if (have_prev_ && sensed_ns > prev_ns_) {
     const double dt = nsToS(sensed_ns - prev_ns_);
-    if (std::abs(dt - dt_s_) > 1e-6 && dt < 0.1) {
+    gap = dt >= kGapS;
+    if (!gap && std::abs(dt - dt_s_) > 1e-6) {
       dt_s_ = dt;
       alpha_n_ = lowpassAlpha(params_.normal_hz, dt);
       alpha_v_ = lowpassAlpha(params_.velocity_hz, dt);
     }
-    d_rate_ += alpha_v_ * (-n_.dot(p_tool - p_prev_) / dt_s_ - d_rate_);
+    // After a gap the motion over it is no rate: the rate starts again.
+    d_rate_ = gap ? 0.0 : d_rate_ + alpha_v_ * (-n_.dot(p_tool - p_prev_) / dt_s_ - d_rate_);
   }
   have_prev_ = true;
   prev_ns_ = sensed_ns;
@@ -70,7 +79,7 @@ void SurfaceEstimator::observe(const Vec3& f_env, const Vec3& p_tool, int64_t se
       n_ += alpha_n_ * (f_env / f - n_);
       n_.normalize();
     }
-    update(n_.dot(p0_ - p_tool), d_rate_, force_n_);
+    if (!gap) update(n_.dot(p0_ - p_tool), d_rate_, force_n_);
     bump(samples_);
     moved_ = true;
   } else if ((touched_ || have_vacated_) &&
@@ -180,6 +189,7 @@ nlohmann::json SurfaceEstimator::json() const {
           {"episodes", episodes_.load()},
           {"contact_samples", samples_.load()},
           {"vacated", vacated_count_.load()},
+          {"samples_rejected", rejected_.load()},
           {"updates_sent", messages_.load()}};
 }
 

@@ -90,6 +90,7 @@ class SurfaceEstimator {
   std::atomic<uint32_t> episodes_{0};
   std::atomic<uint64_t> samples_{0};
   std::atomic<uint64_t> vacated_count_{0};
+  std::atomic<uint64_t> rejected_{0};  // non-finite readings
   std::atomic<uint64_t> messages_{0};
   std::atomic<double> k_pub_{0.0}, b_pub_{0.0}, conf_pub_{0.0};
   std::array<std::atomic<double>, 3> n_pub_{}, q_pub_{}, f_pub_{};

@@ -85,6 +85,7 @@ namespace {
 // Where world.block_height_m's block waits until it appears: far out of the arm's reach.
 const Vec3 kBlockAway(0.0, 0.0, -100.0);
 constexpr double kBlockHalfSideM = 0.05;
+constexpr double kBlockClearanceM = 0.03;  // the tool's centre at least this far above its top
 }  // namespace
 
 WorkCell SimSlaveDevices::slaveCell(const Profile& p) {
@@ -99,9 +100,10 @@ WorkCell SimSlaveDevices::slaveCell(const Profile& p) {
 // Real-time safe: moves a box the cell already has.
 void SimSlaveDevices::stepWorld(int64_t t_ns) noexcept {
   if (block_height_m <= 0.0 || block_placed || t_ns < block_appears_ns) return;
-  block_placed = true;
-  // On the table top (z = 0) under the tool, wherever it is now.
+  // On the table top (z = 0) under the tool, once the tool is clear above where its top will be.
   const Vec3 tool = arm.state().X_base_hand.p;
+  if (tool.z() < block_height_m + kBlockClearanceM) return;
+  block_placed = true;
   cell.boxes.back().center_base = Vec3(tool.x(), tool.y(), 0.5 * block_height_m);
 }
 

@@ -101,6 +101,24 @@ TEST_CASE("the estimator follows a softer surface, and lowers a plane the tool p
   CHECK(est.json()["episodes"].get<uint32_t>() == 2);
 }
 
+TEST_CASE("the estimator drops readings that are not numbers and starts the rate after a gap") {
+  Surface s;
+  SurfaceEstimator est(SurfaceEstimator::Params{});
+  int64_t t = 0;
+  press(est, s, 2.0, t);
+  const double k = est.stiffness();
+  est.observe(Vec3(NAN, 0, 1), s.c, t += kTickNs);
+  est.observe(Vec3(0, 0, 1), Vec3(INFINITY, 0, 0), t += kTickNs);
+  CHECK(est.json()["samples_rejected"].get<uint64_t>() == 2);
+  CHECK(est.normal().allFinite());
+  CHECK(est.stiffness() == k);
+  // A second's silence, then the tool 1 mm deeper: no rate across the gap, no jump in the law.
+  const Vec3 p = s.c - 0.003 * s.n;
+  est.observe(s.force(p), p, t += 1'000'000'000);
+  CHECK(est.stiffness() == k);
+  CHECK(est.message(t).check() == tele::net::DecodeError::kOk);
+}
+
 TEST_CASE("updates go every 10 ms while the estimate moves and every 100 ms at rest") {
   SurfaceEstimator est(SurfaceEstimator::Params{});
   CHECK(est.due(0));
@@ -191,10 +209,18 @@ TEST_CASE("late estimates are dropped; one out of bounds is refused and the mast
   // A good estimate ends the fallback.
   CHECK(model.offer(estimate(8, r, 2500.0), t) == LocalModel::Offer::kAccepted);
   CHECK_FALSE(model.fallback());
+  // Damping beyond any real surface's: refused too.
+  tele::net::ModelUpdateMsg damped = estimate(9, r, 2500.0);
+  damped.damping_Ns_per_m = 5000.0;
+  CHECK(model.offer(damped, t) == LocalModel::Offer::kRefused);
+  CHECK(model.offer(estimate(10, r, 2500.0), t) == LocalModel::Offer::kAccepted);
+  // A restarted slave counts from 1 again: far behind is new, not late.
+  CHECK(model.offer(estimate(5000, r, 2500.0), t) == LocalModel::Offer::kAccepted);
+  CHECK(model.offer(estimate(1, r, 2400.0), t) == LocalModel::Offer::kAccepted);
   const auto j = model.json()["estimates"];
-  CHECK(j["accepted"].get<uint64_t>() == 2);
+  CHECK(j["accepted"].get<uint64_t>() == 5);
   CHECK(j["stale"].get<uint64_t>() == 2);
-  CHECK(j["refused"].get<uint64_t>() == 2);
+  CHECK(j["refused"].get<uint64_t>() == 3);
 }
 
 TEST_CASE("before any touch, only free motion below the prior's plane lowers it") {

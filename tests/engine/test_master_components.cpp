@@ -6,6 +6,8 @@
 
 #include "anchored_mapping.hpp"
 #include "haptic_force.hpp"
+#include "local_model.hpp"
+#include "passivity.hpp"
 #include "tele/config/profile.hpp"
 #include "tele/core/clock.hpp"
 
@@ -172,4 +174,76 @@ TEST_CASE("AnchoredMapping anchors to the slave's hand and drops the anchor when
   CHECK(s.anchor.p.isApprox(hand.p));
   CHECK(s.target.p.isApprox(hand.p));
   CHECK(anchor.resumeGuards() == 1);
+}
+
+TEST_CASE("HapticForce with a local model: a refused, replayed or late estimate never steps the "
+          "force, and the passivity controller never adds any") {
+  VirtualClock clock(kT0);
+  ScopedVirtualClock use(clock);
+  const Profile p = loadProfile("stability", {"control.architecture=local_model"});
+  SpscRing<detail::FtArrival> ring(64);
+  Mailbox<net::ClockEstimate> sync;
+  Mailbox<HapticLive> live;
+  RtLog log;
+  RecordingDevice dev;
+  detail::HapticForce force(p, dev.maxForceN(), kPeriod, ring, sync, live, log);
+  detail::MasterPassivity pc({p.master.position_scale, p.master.force_scale, 1e-3, 30.0, 10.0});
+  pc.useLocalBudget(true);
+  force.usePassivity(&pc);
+  detail::LocalModel model(p);
+  pc.restart(1, Vec3::Zero());
+  net::ModelUpdateMsg good;
+  good.estimate_seq = 10;
+  good.episodes = 1;
+  good.in_contact = good.touched = true;
+  good.point = Vec3(0.4, 0.1, p.world.tip_radius_m);
+  good.stiffness_N_per_m = 2667.0;
+  good.confidence = 0.99;
+  // The measured force the fallback renders: 1 N along -x, unlike the model's.
+  const double max_step = p.control.model_force_rate_N_per_s * p.master.force_scale * 1e-3;
+  // The tool 2 mm into the prior's table and the stylus pushing in, slowly.
+  Vec3 stylus = Vec3::Zero();
+  for (uint64_t i = 0; i < 3000; ++i) {
+    const int64_t t = kT0 + static_cast<int64_t>(i) * kPeriod;
+    clock.set(t);
+    REQUIRE(ring.tryPush(sample(i, t - 5'000'000, t - 100'000, -1.0)));
+    // Hostile estimates: an out-of-bounds stiffness at 0.5 s (refused: the fallback), the good
+    // one at 1 s, then the refused one replayed and a late one (both dropped).
+    net::ModelUpdateMsg m = good;
+    if (i == 500) {
+      m.estimate_seq = 5;
+      m.stiffness_N_per_m = 1e6;
+      (void)model.offer(m, t);
+    }
+    if (i == 1000) (void)model.offer(good, t);
+    if (i == 1500) {
+      m.estimate_seq = 5;
+      m.stiffness_N_per_m = 1e6;
+      CHECK(model.offer(m, t) == detail::LocalModel::Offer::kStale);
+    }
+    if (i == 2000) {
+      m.estimate_seq = 9;
+      m.point.z() += 0.01;
+      CHECK(model.offer(m, t) == detail::LocalModel::Offer::kStale);
+    }
+    stylus.z() -= 1e-7;
+    pc.useLocalBudget(!model.fallback());
+    force.renderLocal(!model.fallback(),
+                      model.force(Vec3(0.4, 0.1, p.world.tip_radius_m - 0.002), true, t));
+    (void)force.tick(TickInfo{t, t, i}, true, dev, stylus);
+  }
+  const auto j = model.json()["estimates"];
+  CHECK(j["refused"].get<uint64_t>() == 1);
+  CHECK(j["stale"].get<uint64_t>() == 2);
+  CHECK_FALSE(model.fallback());
+  // The fallback rendered the measured force (along x), and came back to the model (along z).
+  CHECK(std::abs(dev.forces[999].x()) > 0.2);
+  CHECK(dev.forces.back().z() ==
+        doctest::Approx(2667.0 * 0.002 * p.master.force_scale).epsilon(0.02));
+  // No step: every switch and every change of the model at the bound's rate.
+  double step_max = 0.0;
+  for (size_t i = 1; i < dev.forces.size(); ++i) {
+    step_max = std::max(step_max, (dev.forces[i] - dev.forces[i - 1]).norm());
+  }
+  CHECK(step_max <= max_step + 1e-9);
 }

@@ -56,6 +56,23 @@ TEST_CASE("mailbox: read before the first write fails") {
   CHECK(out.fields == stateOf(3).fields);  // only the newest value is kept
 }
 
+TEST_CASE("mailbox: readNew takes each published value once") {
+  Mailbox<State> box;
+  uint64_t seen = 0;
+  State out = stateOf(7);
+  CHECK_FALSE(box.readNew(seen, out));
+  box.write(stateOf(1));
+  REQUIRE(box.readNew(seen, out));
+  CHECK(out.fields == stateOf(1).fields);
+  CHECK(seen == 1);
+  CHECK_FALSE(box.readNew(seen, out));  // nothing new
+  box.write(stateOf(2));
+  box.write(stateOf(3));
+  REQUIRE(box.readNew(seen, out));
+  CHECK(out.fields == stateOf(3).fields);
+  CHECK_FALSE(box.readNew(seen, out));
+}
+
 TEST_CASE("mailbox: small and odd-sized values") {
   Mailbox<uint8_t> byte;
   uint8_t b = 0;

@@ -16,16 +16,22 @@
 
 namespace {
 
-nlohmann::json press(const std::string& grip, double delay_ms, double k_env) {
-  const tele::Profile p = tele::loadProfile(
-      "stability", {"operator.grip=" + grip, "link.delay_ms=" + std::to_string(delay_ms),
-                    "world.surface_stiffness_N_per_m=" + std::to_string(k_env)});
+tele::LockstepResult pressSession(const std::string& grip, double delay_ms, double k_env,
+                                  std::vector<std::string> extra = {}) {
+  extra.insert(extra.end(),
+               {"operator.grip=" + grip, "link.delay_ms=" + std::to_string(delay_ms),
+                "world.surface_stiffness_N_per_m=" + std::to_string(k_env)});
+  const tele::Profile p = tele::loadProfile("stability", extra);
   tele::LockstepOptions o;
   o.duration_s = 14.0;
   o.bilateral = true;
-  const tele::LockstepResult r = tele::runLockstep(p, o);
+  tele::LockstepResult r = tele::runLockstep(p, o);
   CHECK(r.slave["physics"]["faults"].get<int>() == 0);
-  return r.master["bilateral"];
+  return r;
+}
+
+nlohmann::json press(const std::string& grip, double delay_ms, double k_env) {
+  return pressSession(grip, delay_ms, k_env).master["bilateral"];
 }
 
 }  // namespace
@@ -56,6 +62,45 @@ TEST_CASE(
   // A delay-driven oscillation: its period about twice the round trip or longer.
   CHECK(b["oscillation"]["dominant_hz"].get<double>() < 2.0);
   CHECK(b["energy_J"]["generated_max"].get<double>() > 0.1);
+}
+
+TEST_CASE(
+    "local model, 250 ms each way: stable where direct feedback is not, and what the hand feels "
+    "is the surface the slave measured, learnt from a prior 2.7 times too soft") {
+  // The stiff surface and the light grip (direct feedback oscillates above); then a 1 cm block
+  // the prior does not have at all, on the medium surface.
+  struct Case {
+    double k_env;
+    std::vector<std::string> extra;
+    double surface_mm;  // the tool centre's plane: the surface a tip radius below
+  };
+  const Case cases[] = {{2667.0, {}, 10.0}, {933.0, {"world.block_height_m=0.01"}, 20.0}};
+  for (const Case& c : cases) {
+    CAPTURE(c.k_env);
+    std::vector<std::string> extra = c.extra;
+    extra.push_back("control.architecture=local_model");
+    const tele::LockstepResult r = pressSession("light", 250.0, c.k_env, extra);
+    const nlohmann::json& b = r.master["bilateral"];
+    CHECK(b["oscillation"]["contact_losses"].get<int>() == 0);
+    CHECK(b["oscillation"]["rms_N"].get<double>() < 0.05);
+    CHECK(b["energy_J"]["generated_max"].get<double>() < 0.1);
+    const auto& settled = b["transparency"]["settled"];
+    CHECK(settled["felt_stiffness_N_per_mm"].get<double>() ==
+          doctest::Approx(settled["measured_stiffness_N_per_mm"].get<double>()).epsilon(0.2));
+    CHECK(settled["rendered_force_error_rms_N"].get<double>() < 0.05);  // 10 % of the push
+    CHECK(b["transparency"]["hand_force_mean_N"].get<double>() > 0.35);
+    // The master's model is the slave's estimate, not the profile's surface: it started from
+    // the prior (1000 N/m on the table) and learnt the stiffness and the plane.
+    const nlohmann::json& model = r.master["local_model"];
+    CHECK(model["rendered"]["stiffness_N_per_m"].get<double>() ==
+          doctest::Approx(c.k_env).epsilon(0.05));
+    CHECK(model["rendered"]["point_mm"][2].get<double>() ==
+          doctest::Approx(c.surface_mm).epsilon(0.05));
+    CHECK(model["estimates"]["refused"].get<int>() == 0);
+    CHECK(model["first_convergence_ms"].get<double>() > 0.0);
+    CHECK(model["first_convergence_ms"].get<double>() < 2000.0);
+    CHECK(r.slave["local_model"]["episodes"].get<int>() >= 1);
+  }
 }
 
 // A made-up session of 2 s at 1 kHz: the master port delivers 1 W for 1 s, then absorbs 1 W for

@@ -106,7 +106,9 @@ LockstepResult runLockstep(const Profile& profile, const LockstepOptions& o) {
     // the block's once it is there.
     const Vec3 home = slave_devices.arm.homePose().p;
     const double surface_z = slave_devices.block_placed ? p.world.block_height_m : 0.0;
-    r.master["bilateral"] = bilateralFigures(p, home, surface_z, *master_log, *slave_log);
+    // The user's profile: its link is the one emulated here (p's is off, the network in process
+    // being the link), and the figures compare the tool with the command a link delay earlier.
+    r.master["bilateral"] = bilateralFigures(profile, home, surface_z, *master_log, *slave_log);
     // The passivity controllers' own figures beside the physical ones (tdpa).
     if (r.master.contains("tdpa")) {
       r.master["bilateral"]["tdpa"] = {{"master", r.master["tdpa"]}, {"slave", r.slave["tdpa"]}};

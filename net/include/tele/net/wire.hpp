@@ -75,6 +75,9 @@ inline constexpr double kMaxPortEnergy_J = 1e6;
 inline constexpr double kMaxModelStiffness_N_per_m = 1e6;
 inline constexpr double kMaxModelDamping_Ns_per_m = 1e4;
 inline constexpr double kMaxModelOffset_m = 10.0;
+// A ModelUpdateMsg this many estimates behind the newest held is a restarted slave's (its count
+// began again), not a late one.
+inline constexpr int32_t kModelRestartBehind = 1000;
 // Highest frame rate a CameraStateMsg may report (frames/s).
 inline constexpr float kMaxCameraFps = 1000.0f;
 // Longest (re)plan distance a MotionReportMsg may report (mm); far beyond any arm's reach.

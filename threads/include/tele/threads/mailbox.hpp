@@ -42,6 +42,30 @@ class Mailbox {
   // Copies the newest value into `out`. False if nothing was ever written, or if a write was in
   // progress for kMaxAttempts tries (the caller keeps its previous value). Real-time safe.
   [[nodiscard]] bool read(T& out) const noexcept {
+    uint64_t version = 0;
+    return read(out, version);
+  }
+
+  // Copies the newest value into `out` only when one was published since the version in `seen`
+  // (which it then advances to that value's): each value is taken once. Real-time safe.
+  [[nodiscard]] bool readNew(uint64_t& seen, T& out) const noexcept {
+    if (version() == seen) return false;
+    uint64_t v = 0;
+    T value;
+    if (!read(value, v) || v == seen) return false;
+    out = value;
+    seen = v;
+    return true;
+  }
+
+  // Number of writes so far; changes when a new value is published.
+  [[nodiscard]] uint64_t version() const noexcept {
+    return seq_.load(std::memory_order_acquire) / 2;
+  }
+
+ private:
+  // read(), with the version of the value it copied.
+  bool read(T& out, uint64_t& version_out) const noexcept {
     std::array<uint64_t, kWords> buf{};
     // Bounded: a writer preempted mid-write by a higher-priority reader on its CPU would
     // otherwise make the reader spin until the writer runs again.
@@ -52,18 +76,13 @@ class Mailbox {
       for (size_t i = 0; i < kWords; ++i) buf[i] = words_[i].load(std::memory_order_acquire);
       if (seq_.load(std::memory_order_relaxed) == s1) {
         std::memcpy(static_cast<void*>(&out), buf.data(), sizeof(T));
+        version_out = s1 / 2;
         return true;
       }
     }
     return false;
   }
 
-  // Number of writes so far; changes when a new value is published.
-  [[nodiscard]] uint64_t version() const noexcept {
-    return seq_.load(std::memory_order_acquire) / 2;
-  }
-
- private:
   std::atomic<uint64_t> seq_{0};
   std::array<std::atomic<uint64_t>, kWords> words_{};
 };
