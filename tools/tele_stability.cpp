@@ -71,7 +71,7 @@ tele::tools::OneAxisLoop modelOf(const tele::Profile& p, double m_slave_kg) {
 }
 
 struct Point {
-  double delay_ms, k_env;
+  double delay_ms = 0.0, k_env = 0.0;
   std::string grip;
   std::string arch;
   std::vector<double> gen_max, osc, hz, losses, f_err, felt, meas, drag, pos_err, hand, chatter,
@@ -174,7 +174,11 @@ int main(int argc, char** argv) {
       for (const std::string& g : gs) {
         for (double k : ks) {
           for (double d : ds) {
-            Point pt{d, k, g, a, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}, {}};
+            Point pt;
+            pt.delay_ms = d;
+            pt.k_env = k;
+            pt.grip = g;
+            pt.arch = a;
             for (int r = 1; r <= repeats; ++r) {
               std::vector<std::string> set = args.overrides();
               set.push_back("link.enabled=true");
@@ -213,10 +217,10 @@ int main(int argc, char** argv) {
               pt.s_meas.push_back(tr["settled"]["measured_stiffness_N_per_mm"].get<double>());
               // The local model's: from its first estimate in contact to the rendering's
               // agreement with it (-1: none, or another architecture).
-              pt.converge.push_back(res.master.contains("local_model")
-                                        ? res.master["local_model"]["first_convergence_ms"]
-                                              .get<double>()
-                                        : -1.0);
+              pt.converge.push_back(
+                  res.master.contains("local_model")
+                      ? res.master["local_model"]["first_convergence_ms"].get<double>()
+                      : -1.0);
               ++done;
               const double el =
                   std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

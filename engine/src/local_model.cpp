@@ -147,21 +147,22 @@ ShownSurface LocalModel::shown() const noexcept {
 
 nlohmann::json LocalModel::json() const {
   const ShownSurface s = shown();
-  return {{"rendered",
-           {{"normal", {s.normal.x(), s.normal.y(), s.normal.z()}},
-            {"point_mm", {s.point.x() * 1e3, s.point.y() * 1e3, s.point.z() * 1e3}},
-            {"stiffness_N_per_m", s.stiffness_N_per_m},
-            {"confidence", s.confidence}}},
-          {"fallback", s.fallback},
-          {"estimates",
-           {{"accepted", accepted_.load()}, {"stale", stale_.load()}, {"refused", refused_.load()}}},
-          {"fallback_ticks", fallback_ticks_.load()},
-          {"contact_ticks", contact_ticks_.load()},
-          {"blend_rate_limited_ticks", rate_limited_ticks_.load()},
-          {"depth_max_mm", depth_max_mm_.load()},
-          {"convergence_events", events_.load()},
-          {"first_convergence_ms", first_convergence_ms_.load()},
-          {"last_convergence_ms", last_convergence_ms_.load()}};
+  return {
+      {"rendered",
+       {{"normal", {s.normal.x(), s.normal.y(), s.normal.z()}},
+        {"point_mm", {s.point.x() * 1e3, s.point.y() * 1e3, s.point.z() * 1e3}},
+        {"stiffness_N_per_m", s.stiffness_N_per_m},
+        {"confidence", s.confidence}}},
+      {"fallback", s.fallback},
+      {"estimates",
+       {{"accepted", accepted_.load()}, {"stale", stale_.load()}, {"refused", refused_.load()}}},
+      {"fallback_ticks", fallback_ticks_.load()},
+      {"contact_ticks", contact_ticks_.load()},
+      {"blend_rate_limited_ticks", rate_limited_ticks_.load()},
+      {"depth_max_mm", depth_max_mm_.load()},
+      {"convergence_events", events_.load()},
+      {"first_convergence_ms", first_convergence_ms_.load()},
+      {"last_convergence_ms", last_convergence_ms_.load()}};
 }
 
 }  // namespace tele::detail

@@ -37,11 +37,11 @@ class MasterLink {
  public:
   // Where what the slave sends goes.
   struct Sinks {
-    SpscRing<FtArrival>& ft;             // FT samples newer than every one before: haptic loop
-    Mailbox<net::ClockEstimate>& clock;  // the clock-sync estimate
-    VrSync& vr;                          // motion reports and arm states
-    DisplayFeed& feed;                   // arm states for the display; hand target read back
-    Mailbox<net::EnergyMsg>& energy;     // the slave's port energies (tdpa): haptic loop
+    SpscRing<FtArrival>& ft;              // FT samples newer than every one before: haptic loop
+    Mailbox<net::ClockEstimate>& clock;   // the clock-sync estimate
+    VrSync& vr;                           // motion reports and arm states
+    DisplayFeed& feed;                    // arm states for the display; hand target read back
+    Mailbox<net::EnergyMsg>& energy;      // the slave's port energies (tdpa): haptic loop
     Mailbox<net::ModelUpdateMsg>& model;  // the slave's surface estimate (local_model): haptic
   };
 

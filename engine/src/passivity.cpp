@@ -102,8 +102,7 @@ Vec3 MasterPassivity::tick(const Vec3& p_stylus, const Vec3& f, bool p_valid) no
   port_.add(f_prev_.dot(dp) * to_slave_);
   v_ += alpha_v_ * (dp / dt - v_);
   // The controller: what the operator may still be given, and what this force would give.
-  const double budget =
-      std::max(0.0, (local_budget_ ? port_.in_J : remote_.inJ()) - port_.out_J);
+  const double budget = std::max(0.0, (local_budget_ ? port_.in_J : remote_.inJ()) - port_.out_J);
   const double predicted = f.dot(v_) * dt * to_slave_;
   Vec3 out = f;
   const double v2 = v_.squaredNorm();

@@ -20,9 +20,9 @@
 
 #include "device_fault_watch.hpp"
 #include "passivity.hpp"
-#include "surface_estimator.hpp"
 #include "side_common.hpp"
 #include "slave_link.hpp"
+#include "surface_estimator.hpp"
 #include "tele/drivers/force_torque_sensor.hpp"
 #include "tele/drivers/robot_arm.hpp"
 #include "tele/engine/safety_supervisor.hpp"
@@ -100,7 +100,7 @@ class SlaveControl {
   Mailbox<Pose>& hand_;
   std::atomic<uint32_t>& applied_seq_;
   const Mailbox<net::EnergyMsg>& master_energy_;
-  std::unique_ptr<SlavePassivity> pc_;  // tdpa and local_model (its fallback)
+  std::unique_ptr<SlavePassivity> pc_;           // tdpa and local_model (its fallback)
   std::unique_ptr<SurfaceEstimator> estimator_;  // local_model only
   bool master_direct_ = false;  // local_model: the master renders the measured force (fallback)
   uint32_t model_seq_ = 0;

@@ -82,8 +82,7 @@ void SurfaceEstimator::observe(const Vec3& f_env, const Vec3& p_tool, int64_t se
     if (!gap) update(n_.dot(p0_ - p_tool), d_rate_, force_n_);
     bump(samples_);
     moved_ = true;
-  } else if ((touched_ || have_vacated_) &&
-             n_.dot(point() - p_tool) > params_.vacate_margin_m) {
+  } else if ((touched_ || have_vacated_) && n_.dot(point() - p_tool) > params_.vacate_margin_m) {
     // Free of contact past the plane: no surface is there. The plane goes down to the tool.
     if (touched_) {
       p0_ = p_tool;
@@ -139,7 +138,8 @@ void SurfaceEstimator::update(double d0, double d0_rate, double f_n) noexcept {
   P_ = 0.5 * (P_ + P_.transpose());
   boundCovariance();
   theta_[0] = std::clamp(theta_[0], 1.0, net::kMaxModelStiffness_N_per_m);
-  theta_[1] = std::clamp(theta_[1], -net::kMaxModelDamping_Ns_per_m, net::kMaxModelDamping_Ns_per_m);
+  theta_[1] =
+      std::clamp(theta_[1], -net::kMaxModelDamping_Ns_per_m, net::kMaxModelDamping_Ns_per_m);
   residual_var_ = lambda * residual_var_ + (1.0 - lambda) * err * err;
 }
 

@@ -6,8 +6,9 @@
 //   - The normal is the measured force's direction while in contact (low-pass filtered).
 //   - The plane is through the point p0 where the force first rose past contact_force_N (each
 //     contact episode anew), corrected by recursive least squares: f = k d0 + b d0' + c over the
-//     depth d0 = n.(p0 - x) past that point, so that q = p0 + (c / k) n. The RLS forgets (lambda per sample) and its covariance is
-//     bounded (a steady press excites only one direction; the others must not wind up).
+//     depth d0 = n.(p0 - x) past that point, so that q = p0 + (c / k) n. The RLS forgets (lambda
+//     per sample) and its covariance is bounded (a steady press excites only one direction; the
+//     others must not wind up).
 //   - Free of contact, the tool's centre is where no surface is: a plane above it is lowered to it
 //     (a surface that went away, or a prior that was too high).
 //
@@ -32,12 +33,12 @@ namespace tele::detail {
 class SurfaceEstimator {
  public:
   struct Params {
-    double contact_force_N = 0.2;    // a contact from this force along the normal on
-    double release_force_N = 0.05;   // and until it falls below this
+    double contact_force_N = 0.2;               // a contact from this force along the normal on
+    double release_force_N = 0.05;              // and until it falls below this
     double initial_stiffness_N_per_m = 1000.0;  // the RLS's start (its covariance is wide)
-    double forgetting = 0.999;       // per sample: a memory of about 1 s at 1 kHz
-    double normal_hz = 5.0;          // the normal's filter
-    double velocity_hz = 50.0;       // the depth rate's filter
+    double forgetting = 0.999;                  // per sample: a memory of about 1 s at 1 kHz
+    double normal_hz = 5.0;                     // the normal's filter
+    double velocity_hz = 50.0;                  // the depth rate's filter
     double vacate_margin_m = 0.001;  // free of contact this far past the plane: it is lower
   };
   explicit SurfaceEstimator(const Params& params) noexcept;
@@ -68,24 +69,24 @@ class SurfaceEstimator {
 
   Params params_;
   double alpha_n_ = 0.0, alpha_v_ = 0.0;  // the filters' coefficients per sample
-  double dt_s_ = 0.001;                    // from the samples' times
-  bool touched_ = false;                   // a contact was ever seen
+  double dt_s_ = 0.001;                   // from the samples' times
+  bool touched_ = false;                  // a contact was ever seen
   bool contact_ = false;
   bool have_prev_ = false;
   int64_t prev_ns_ = 0;
   Vec3 p_prev_ = Vec3::Zero();
   Vec3 n_ = Vec3::UnitZ();
-  Vec3 p0_ = Vec3::Zero();                 // where the episode's force appeared (tool centre)
-  Vec3 vacated_ = Vec3::Zero();            // free-motion bound on the plane, before a touch
+  Vec3 p0_ = Vec3::Zero();       // where the episode's force appeared (tool centre)
+  Vec3 vacated_ = Vec3::Zero();  // free-motion bound on the plane, before a touch
   bool have_vacated_ = false;
-  double d_rate_ = 0.0;                    // filtered depth rate
-  Eigen::Vector3d theta_;                  // k, b, c
+  double d_rate_ = 0.0;    // filtered depth rate
+  Eigen::Vector3d theta_;  // k, b, c
   Eigen::Matrix3d P_;
-  double residual_var_ = 0.0;              // of the force fit (N^2), forgetting as theta
+  double residual_var_ = 0.0;  // of the force fit (N^2), forgetting as theta
   double force_n_ = 0.0;
   int64_t sensed_ns_ = 0;
   uint32_t seq_ = 0;
-  bool moved_ = true;                      // the estimate changed since the last message
+  bool moved_ = true;  // the estimate changed since the last message
   int64_t sent_ns_ = INT64_MIN / 2;
   std::atomic<uint32_t> episodes_{0};
   std::atomic<uint64_t> samples_{0};

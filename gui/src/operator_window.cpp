@@ -666,8 +666,7 @@ bool OperatorWindow::frame() {
   }
   sv.busy = m.have_status && m.status.sync.busy;
   // The local model's surface, as the force is rendered from it.
-  sv.show_model =
-      m.have_status && m.status.architecture == ControlArchitecture::kLocalModel;
+  sv.show_model = m.have_status && m.status.architecture == ControlArchitecture::kLocalModel;
   if (sv.show_model) {
     // Drawn under the tool: the plane's point nearest the displayed tool point.
     const Vec3& n = m.status.model_normal;

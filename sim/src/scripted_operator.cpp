@@ -306,9 +306,9 @@ Vec3 ScriptedOperator::pushForce(double t_s) const noexcept {
     // A dynamic press swings about the push from the waypoint on (starting upwards: the push
     // first eases, so that it never rises past the ramp's end with a step in its rate).
     const double swing =
-        t > w.t_s ? -params_.push_swing *
-                        std::sin(2.0 * std::numbers::pi * params_.push_hz * (t - w.t_s))
-                  : 0.0;
+        t > w.t_s
+            ? -params_.push_swing * std::sin(2.0 * std::numbers::pi * params_.push_hz * (t - w.t_s))
+            : 0.0;
     return Vec3(0.0, 0.0, -params_.push_force_N * ramp * (1.0 + swing));
   }
   return Vec3::Zero();

@@ -80,7 +80,6 @@ ScriptedOperatorParams scriptedOperatorParams(const Profile& p) {
   return o;
 }
 
-
 namespace {
 // Where world.block_height_m's block waits until it appears: far out of the arm's reach.
 const Vec3 kBlockAway(0.0, 0.0, -100.0);

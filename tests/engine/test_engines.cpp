@@ -159,19 +159,18 @@ TEST_CASE("the haptic, control and render loops neither allocate, lock, wait nor
     bool physics;
     const char* architecture;
   };
-  const Config configs[] = {
-      {"multi", "predictive", false, false, "direct"},
-      {"single", "predictive", false, false, "direct"},
-      {"multi", "blocking", false, false, "direct"},
-      {"multi", "off", false, false, "direct"},
-      {"multi", "predictive", true, false, "direct"},
-      {"single", "predictive", true, false, "direct"},
-      {"multi", "off", false, true, "direct"},
-      {"single", "off", false, true, "direct"},
-      {"multi", "off", false, true, "tdpa"},
-      {"single", "predictive", false, true, "tdpa"},
-      {"multi", "predictive", false, true, "local_model"},
-      {"single", "off", false, true, "local_model"}};
+  const Config configs[] = {{"multi", "predictive", false, false, "direct"},
+                            {"single", "predictive", false, false, "direct"},
+                            {"multi", "blocking", false, false, "direct"},
+                            {"multi", "off", false, false, "direct"},
+                            {"multi", "predictive", true, false, "direct"},
+                            {"single", "predictive", true, false, "direct"},
+                            {"multi", "off", false, true, "direct"},
+                            {"single", "off", false, true, "direct"},
+                            {"multi", "off", false, true, "tdpa"},
+                            {"single", "predictive", false, true, "tdpa"},
+                            {"multi", "predictive", false, true, "local_model"},
+                            {"single", "off", false, true, "local_model"}};
   for (const auto& [mode, sync, display, physics, architecture] : configs) {
     CAPTURE(mode);
     CAPTURE(sync);

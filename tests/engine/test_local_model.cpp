@@ -231,7 +231,7 @@ TEST_CASE("before any touch, only free motion below the prior's plane lowers it"
   m.touched = false;
   m.normal = Vec3::UnitZ();
   m.point = Vec3(0.4, 0.1, -0.003);  // the tool was there, free
-  m.stiffness_N_per_m = 1e5;  // not used before a touch, not checked
+  m.stiffness_N_per_m = 1e5;         // not used before a touch, not checked
   REQUIRE(model.offer(m, 0) == LocalModel::Offer::kAccepted);
   for (int i = 0; i < 2000; ++i) (void)model.force(Vec3(0.4, 0, 0.5), true, i * kTickNs);
   CHECK(model.shown().point.z() == doctest::Approx(-0.003).epsilon(0.01));

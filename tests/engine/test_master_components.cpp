@@ -176,8 +176,9 @@ TEST_CASE("AnchoredMapping anchors to the slave's hand and drops the anchor when
   CHECK(anchor.resumeGuards() == 1);
 }
 
-TEST_CASE("HapticForce with a local model: a refused, replayed or late estimate never steps the "
-          "force, and the passivity controller never adds any") {
+TEST_CASE(
+    "HapticForce with a local model: a refused, replayed or late estimate never steps the "
+    "force, and the passivity controller never adds any") {
   VirtualClock clock(kT0);
   ScopedVirtualClock use(clock);
   const Profile p = loadProfile("stability", {"control.architecture=local_model"});

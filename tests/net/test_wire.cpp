@@ -1514,12 +1514,9 @@ TEST_CASE("surface estimates round-trip with the documented layout; bad values a
   };
   CHECK(refused([](ModelUpdateMsg& x) { x.normal = Vec3(0, 0, 2); }) == DecodeError::kOutOfRange);
   CHECK(refused([](ModelUpdateMsg& x) { x.point = Vec3(0, 11.0, 0); }) == DecodeError::kOutOfRange);
-  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = -1.0; }) ==
-        DecodeError::kOutOfRange);
-  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = 2e6; }) ==
-        DecodeError::kOutOfRange);
-  CHECK(refused([](ModelUpdateMsg& x) { x.damping_Ns_per_m = -0.5; }) ==
-        DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = -1.0; }) == DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = 2e6; }) == DecodeError::kOutOfRange);
+  CHECK(refused([](ModelUpdateMsg& x) { x.damping_Ns_per_m = -0.5; }) == DecodeError::kOutOfRange);
   CHECK(refused([](ModelUpdateMsg& x) { x.confidence = 1.5; }) == DecodeError::kOutOfRange);
   CHECK(refused([](ModelUpdateMsg& x) { x.force_N = -1.0; }) == DecodeError::kOutOfRange);
   CHECK(refused([](ModelUpdateMsg& x) { x.stiffness_N_per_m = std::nan(""); }) ==

@@ -18,9 +18,8 @@ namespace {
 
 tele::LockstepResult pressSession(const std::string& grip, double delay_ms, double k_env,
                                   std::vector<std::string> extra = {}) {
-  extra.insert(extra.end(),
-               {"operator.grip=" + grip, "link.delay_ms=" + std::to_string(delay_ms),
-                "world.surface_stiffness_N_per_m=" + std::to_string(k_env)});
+  extra.insert(extra.end(), {"operator.grip=" + grip, "link.delay_ms=" + std::to_string(delay_ms),
+                             "world.surface_stiffness_N_per_m=" + std::to_string(k_env)});
   const tele::Profile p = tele::loadProfile("stability", extra);
   tele::LockstepOptions o;
   o.duration_s = 14.0;

@@ -43,7 +43,8 @@ enum class SlaveMode : uint8_t { kPlanner, kServo };
 
 // The bilateral control architecture (control.architecture): direct position forward, measured
 // force back; the same with time-domain passivity control on both ports (docs/passivity.md); force
-// rendered on the master from a local model of the surface the slave estimates (docs/local-model.md).
+// rendered on the master from a local model of the surface the slave estimates
+// (docs/local-model.md).
 enum class ControlArchitecture : uint8_t { kDirect, kTdpa, kLocalModel };
 
 // A side's view of its link: nothing heard yet, heard within safety.link_timeout_ms, or not.

@@ -495,12 +495,12 @@ struct EnergyMsg {
 
   template <class Io, class Self>
   static void fields(Io& io, Self& m) {
-    io.u32(m.epoch);              //  0  4
-    io.flag(m.direct_feedback);   //  4  1
-    io.reserved(3);               //  5  3
-    io.f64(m.in_J);     //  8  8
-    io.f64(m.out_J);    // 16  8
-    io.i64(m.port_ns);  // 24  8
+    io.u32(m.epoch);             //  0  4
+    io.flag(m.direct_feedback);  //  4  1
+    io.reserved(3);              //  5  3
+    io.f64(m.in_J);              //  8  8
+    io.f64(m.out_J);             // 16  8
+    io.i64(m.port_ns);           // 24  8
   }
   [[nodiscard]] DecodeError check() const noexcept;
 };
@@ -520,27 +520,27 @@ struct ModelUpdateMsg {
   bool in_contact = false;
   bool touched = false;  // the estimate is from contact (else the master keeps its prior's law)
   Vec3 normal = Vec3::UnitZ();
-  Vec3 point = Vec3::Zero();        // |v| <= kMaxModelOffset_m; near the contact
-  double stiffness_N_per_m = 0.0;   // 0..kMaxModelStiffness_N_per_m
-  double damping_Ns_per_m = 0.0;    // 0..kMaxModelDamping_Ns_per_m
-  double confidence = 0.0;          // 0..1: 1 - the stiffness's relative standard error
-  double force_N = 0.0;             // the contact force along n at sensing (>= 0)
-  int64_t sensed_ns = 0;            // slave clock: the FT sample the estimate includes last
+  Vec3 point = Vec3::Zero();       // |v| <= kMaxModelOffset_m; near the contact
+  double stiffness_N_per_m = 0.0;  // 0..kMaxModelStiffness_N_per_m
+  double damping_Ns_per_m = 0.0;   // 0..kMaxModelDamping_Ns_per_m
+  double confidence = 0.0;         // 0..1: 1 - the stiffness's relative standard error
+  double force_N = 0.0;            // the contact force along n at sensing (>= 0)
+  int64_t sensed_ns = 0;           // slave clock: the FT sample the estimate includes last
 
   template <class Io, class Self>
   static void fields(Io& io, Self& m) {
-    io.u32(m.estimate_seq);         //  0  4
-    io.u32(m.episodes);             //  4  4
-    io.flag(m.in_contact);          //  8  1
-    io.flag(m.touched);             //  9  1
-    io.reserved(6);                 // 10  6
-    io.vec3(m.normal);              // 16 24
-    io.vec3(m.point);               // 40 24
-    io.f64(m.stiffness_N_per_m);    // 64  8
-    io.f64(m.damping_Ns_per_m);     // 72  8
-    io.f64(m.confidence);           // 80  8
-    io.f64(m.force_N);              // 88  8
-    io.i64(m.sensed_ns);            // 96  8
+    io.u32(m.estimate_seq);       //  0  4
+    io.u32(m.episodes);           //  4  4
+    io.flag(m.in_contact);        //  8  1
+    io.flag(m.touched);           //  9  1
+    io.reserved(6);               // 10  6
+    io.vec3(m.normal);            // 16 24
+    io.vec3(m.point);             // 40 24
+    io.f64(m.stiffness_N_per_m);  // 64  8
+    io.f64(m.damping_Ns_per_m);   // 72  8
+    io.f64(m.confidence);         // 80  8
+    io.f64(m.force_N);            // 88  8
+    io.i64(m.sensed_ns);          // 96  8
   }
   [[nodiscard]] DecodeError check() const noexcept;
 };
