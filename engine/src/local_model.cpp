@@ -65,12 +65,12 @@ LocalModel::Offer LocalModel::offer(const net::ModelUpdateMsg& m, int64_t now) n
   }
   target_ = {m.normal, m.point, m.stiffness_N_per_m, m.damping_Ns_per_m};
   confidence_ = m.confidence;
-  if (m.in_contact && (!in_event_ && (first_contact_ns_ == 0 ||
-                                      std::abs(m.normal.dot(m.point - event_q_)) > kMovedM))) {
+  if (m.in_contact && !in_event_ &&
+      (!touched_ || std::abs(m.normal.dot(m.point - event_q_)) > kMovedM)) {
     in_event_ = true;
+    touched_ = true;
     event_ns_ = now;
     event_q_ = m.point;
-    if (first_contact_ns_ == 0) first_contact_ns_ = now;
     events_.store(events_.load(std::memory_order_relaxed) + 1, std::memory_order_relaxed);
   }
   return Offer::kAccepted;

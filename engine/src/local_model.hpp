@@ -85,7 +85,7 @@ class LocalModel {
   // Convergence: from the first estimate in contact (and each one whose plane moved more than
   // kMovedM), until the rendered stiffness and plane are last outside kConvergedTolerance of it.
   int64_t event_ns_ = 0;
-  int64_t first_contact_ns_ = 0;
+  bool touched_ = false;  // an estimate in contact has arrived
   Vec3 event_q_ = Vec3::Zero();
   bool in_event_ = false;
   Mailbox<ShownSurface> shown_;
