@@ -3,7 +3,9 @@
 // handshakes, sealed datagrams, deliveries, replays, corruptions and foreign datagrams.
 //
 // libsodium's random numbers are made deterministic for the run (a ChaCha20 stream restarted
-// for every input), so the same input always produces the same keys and datagrams.
+// for every input, keyed by a hash of the input), so the same input always produces the same
+// keys and datagrams, and another input's keys differ: a datagram sealed while running one input
+// (which the fuzzer may copy into the next as "foreign" bytes) is no valid datagram in another.
 //
 // Input layout (fields little-endian; a short input reads zeros, see fuzz_support.hpp): records
 // to the end of the input, each an op byte then its operands; before each record the clock
@@ -56,12 +58,16 @@ constexpr double kRekeySilence_ms = 100.0;
 // TELE_FUZZ_TRACE=1 in the environment prints every outcome (for reading a regression input).
 const bool kTrace = std::getenv("TELE_FUZZ_TRACE") != nullptr;
 
-// Deterministic random numbers: datagram k of the stream is ChaCha20 under (seed, k).
+// Deterministic random numbers: datagram k of the stream is ChaCha20 under (the input's hash,
+// k).
 uint64_t g_random_calls = 0;
+std::array<unsigned char, randombytes_SEEDBYTES> g_input_hash{};
 
 void deterministicBuf(void* const buf, const size_t size) {
-  std::array<unsigned char, randombytes_SEEDBYTES> seed{};
-  std::memcpy(seed.data(), &g_random_calls, sizeof g_random_calls);
+  std::array<unsigned char, randombytes_SEEDBYTES> seed = g_input_hash;
+  for (size_t i = 0; i < sizeof g_random_calls; ++i) {
+    seed[i] ^= static_cast<unsigned char>(g_random_calls >> (8 * i));
+  }
   ++g_random_calls;
   randombytes_buf_deterministic(buf, size, seed.data());
 }
@@ -137,6 +143,7 @@ extern "C" int LLVMFuzzerInitialize(int*, char***) {
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   g_random_calls = 0;
+  crypto_generichash(g_input_hash.data(), g_input_hash.size(), data, size, nullptr, 0);
   static const IdentityKeys kMasterId = identity(1), kSlaveId = identity(2);
   SecureSession master(SecureRole::kInitiator, kMasterId, kSlaveId.public_key, kRekeySilence_ms);
   SecureSession slave(SecureRole::kResponder, kSlaveId, kMasterId.public_key, kRekeySilence_ms);
