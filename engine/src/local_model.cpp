@@ -29,6 +29,7 @@ LocalModel::LocalModel(const Profile& p) noexcept
       k_max_(p.control.model_max_stiffness_N_per_m),
       alpha_(1.0 - std::exp(-1.0 / (p.master.haptic_rate_hz * p.control.model_blend_s))),
       dt_s_(1.0 / p.master.haptic_rate_hz),
+      rate_alpha_(1.0 - std::exp(-2.0 * std::numbers::pi * kDepthRateHz * dt_s_)),
       max_blend_step_N_(p.control.model_force_rate_N_per_s / p.master.haptic_rate_hz) {
   // The prior: the VR work cell's table, whose top is the base plane z = 0 (WorkCell::standard),
   // met by the tool's centre a tip radius above it, at the prior stiffness.
@@ -40,14 +41,10 @@ LocalModel::LocalModel(const Profile& p) noexcept
 }
 
 LocalModel::Offer LocalModel::offer(const net::ModelUpdateMsg& m, int64_t now) noexcept {
-  // Far behind what is held: a restarted slave's estimates, whose count began again.
-  const int32_t ahead = have_seq_ ? net::seqDiff(m.estimate_seq, seq_) : 1;
-  if (ahead <= 0 && ahead > -net::kModelRestartBehind) {
+  if (!order_.admit(m.estimate_seq)) {
     bump(stale_);
     return Offer::kStale;
   }
-  have_seq_ = true;
-  seq_ = m.estimate_seq;
   if (m.touched && (!(m.stiffness_N_per_m >= k_min_ && m.stiffness_N_per_m <= k_max_) ||
                     m.damping_Ns_per_m > kMaxDampingNs_per_m)) {
     bump(refused_);
@@ -101,8 +98,7 @@ Vec3 LocalModel::force(const Vec3& p_cmd, bool anchored, int64_t now) noexcept {
   }
   const double depth = rendered_.n.dot(rendered_.q - p_cmd);
   if (have_rate_) {
-    const double a = 1.0 - std::exp(-2.0 * std::numbers::pi * kDepthRateHz * dt_s_);
-    depth_rate_ += a * ((depth - depth_prev_) / dt_s_ - depth_rate_);
+    depth_rate_ += rate_alpha_ * ((depth - depth_prev_) / dt_s_ - depth_rate_);
   } else {
     depth_rate_ = 0.0;
   }

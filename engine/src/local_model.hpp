@@ -73,12 +73,12 @@ class LocalModel {
   const double k_min_, k_max_;
   const double alpha_;  // the blend's coefficient per tick
   const double dt_s_;
+  const double rate_alpha_;        // the depth rate's filter coefficient per tick
   const double max_blend_step_N_;  // the most the blend may change the force in one tick
   Law rendered_, target_;
   double confidence_ = 0.0;
   bool fallback_ = false;
-  bool have_seq_ = false;
-  uint32_t seq_ = 0;
+  net::EstimateOrder order_;
   bool have_rate_ = false;
   double depth_prev_ = 0.0;
   double depth_rate_ = 0.0;

@@ -97,13 +97,10 @@ void MasterLink::onDatagram(std::span<const uint8_t> d, const net::PeerAddress& 
   } else if (const auto* mu = std::get_if<net::ModelUpdateMsg>(&m.payload)) {
     // Only an estimate newer than the last handed over (or a restarted slave's, far behind)
     // replaces it: the mailbox keeps one, and a late one must not overwrite a newer.
-    const int32_t ahead = have_model_seq_ ? net::seqDiff(mu->estimate_seq, model_seq_) : 1;
-    if (ahead <= 0 && ahead > -net::kModelRestartBehind) {
-      bump(model_updates_late_);
-    } else {
-      have_model_seq_ = true;
-      model_seq_ = mu->estimate_seq;
+    if (model_order_.admit(mu->estimate_seq)) {
       sinks_.model.write(*mu);
+    } else {
+      bump(model_updates_late_);
     }
   } else if (const auto* ss = std::get_if<net::SafetyStateMsg>(&m.payload)) {
     safety_state_.write(*ss);

@@ -119,8 +119,7 @@ class MasterLink {
   std::atomic<uint64_t> pongs_refused_{0};
   std::atomic<uint64_t> wrong_direction_{0};
   // local_model: the newest estimate handed over (receive thread), and the late ones dropped.
-  bool have_model_seq_ = false;
-  uint32_t model_seq_ = 0;
+  net::EstimateOrder model_order_;
   std::atomic<uint64_t> model_updates_late_{0};
   std::atomic<uint64_t> unexpected_peer_{0};
   std::atomic<uint64_t> ft_ring_overflow_{0};

@@ -38,18 +38,26 @@ detail::FtArrival sample(uint64_t index, int64_t sensed_ns, int64_t arrival_ns, 
   return a;
 }
 
-}  // namespace
-
-TEST_CASE("HapticForce renders the newest sample, times it, and fades a stale stream to zero") {
-  VirtualClock clock(kT0);
-  ScopedVirtualClock use(clock);
-  const Profile p = loadProfile("default", {});
-  SpscRing<detail::FtArrival> ring(64);
+// A HapticForce on a virtual clock, with its rings and mailboxes and a recording device.
+struct HapticForceBench {
+  explicit HapticForceBench(Profile profile = loadProfile("default", {}))
+      : p(std::move(profile)), force(p, dev.maxForceN(), kPeriod, ring, sync, live, log) {}
+  VirtualClock clock{kT0};
+  ScopedVirtualClock use{clock};
+  const Profile p;
+  SpscRing<detail::FtArrival> ring{64};
   Mailbox<net::ClockEstimate> sync;
   Mailbox<HapticLive> live;
   RtLog log;
   RecordingDevice dev;
-  detail::HapticForce force(p, dev.maxForceN(), kPeriod, ring, sync, live, log);
+  detail::HapticForce force;
+};
+
+}  // namespace
+
+TEST_CASE("HapticForce renders the newest sample, times it, and fades a stale stream to zero") {
+  HapticForceBench bench;
+  auto& [clock, use, p, ring, sync, live, log, dev, force] = bench;
   net::ClockEstimate ce;
   ce.valid = true;  // the slave's clock is the master's here
   sync.write(ce);
@@ -99,15 +107,8 @@ TEST_CASE("HapticForce renders the newest sample, times it, and fades a stale st
 }
 
 TEST_CASE("HapticForce fades the force out while the device reports a fault") {
-  VirtualClock clock(kT0);
-  ScopedVirtualClock use(clock);
-  const Profile p = loadProfile("default", {});
-  SpscRing<detail::FtArrival> ring(64);
-  Mailbox<net::ClockEstimate> sync;
-  Mailbox<HapticLive> live;
-  RtLog log;
-  RecordingDevice dev;
-  detail::HapticForce force(p, dev.maxForceN(), kPeriod, ring, sync, live, log);
+  HapticForceBench bench;
+  auto& [clock, use, p, ring, sync, live, log, dev, force] = bench;
   for (uint64_t i = 0; i < 30; ++i) {
     const int64_t t = kT0 + static_cast<int64_t>(i) * kPeriod;
     clock.set(t);
@@ -179,15 +180,8 @@ TEST_CASE("AnchoredMapping anchors to the slave's hand and drops the anchor when
 TEST_CASE(
     "HapticForce with a local model: a refused, replayed or late estimate never steps the "
     "force, and the passivity controller never adds any") {
-  VirtualClock clock(kT0);
-  ScopedVirtualClock use(clock);
-  const Profile p = loadProfile("stability", {"control.architecture=local_model"});
-  SpscRing<detail::FtArrival> ring(64);
-  Mailbox<net::ClockEstimate> sync;
-  Mailbox<HapticLive> live;
-  RtLog log;
-  RecordingDevice dev;
-  detail::HapticForce force(p, dev.maxForceN(), kPeriod, ring, sync, live, log);
+  HapticForceBench bench(loadProfile("stability", {"control.architecture=local_model"}));
+  auto& [clock, use, p, ring, sync, live, log, dev, force] = bench;
   detail::MasterPassivity pc({p.master.position_scale, p.master.force_scale, 1e-3, 30.0, 10.0});
   pc.useLocalBudget(true);
   force.usePassivity(&pc);

@@ -11,6 +11,7 @@
 #include <thread>
 #include <vector>
 
+#include "free_port.hpp"
 #include "rt_guard.hpp"
 #include "tele/core/clock.hpp"
 #include "tele/engine/master_engine.hpp"
@@ -240,9 +241,12 @@ TEST_CASE("the force fades within 10 ms when the FT stream stops, and ramps in w
   // ramp-in after the return keeps to the limit. The stream is stale after 1 s and the link
   // down after 2 s (not 50 and 100 ms), so that a stalled loop on a busy machine does not fade
   // or re-anchor before the slave is stopped: the counts below are exact.
+  // The slave restarts on its port: one below the ephemeral range, which no other test's port 0
+  // can be handed meanwhile.
   Session s(sessionProfile({"fts.tare_samples=0", "fts.bias_N=[0, 0, 8]",
                             "master.max_force_rate_N_per_s=50", "safety.ft_stale_ms=1000",
-                            "safety.link_timeout_ms=2000"}));
+                            "safety.link_timeout_ms=2000",
+                            "net.slave_control_port=" + std::to_string(test::freePort())}));
   REQUIRE(waitFor(
       [&] { return s.master->status().force_N > 1.99 && s.slave.status().commands_received > 100; },
       kWaitS));

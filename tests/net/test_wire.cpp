@@ -1526,3 +1526,15 @@ TEST_CASE("surface estimates round-trip with the documented layout; bad values a
   r[kHeaderSize + 12] = 1;  // a reserved byte
   CHECK(decodeBytes(r) == DecodeError::kBadFlags);
 }
+
+TEST_CASE("estimates are admitted in order; late and replayed ones are not, a restart is") {
+  tele::net::EstimateOrder order;
+  CHECK(order.admit(0xFFFFFFFEu));  // the first is taken, whatever its number
+  CHECK(order.admit(0xFFFFFFFFu));
+  CHECK(order.admit(2));                  // across the wrap
+  CHECK_FALSE(order.admit(2));            // replayed
+  CHECK_FALSE(order.admit(0xFFFFFFFFu));  // late
+  CHECK_FALSE(order.admit(2 - (tele::net::kModelRestartBehind - 1)));
+  CHECK(order.admit(2 - tele::net::kModelRestartBehind));  // a restarted slave's count
+  CHECK(order.admit(3 - tele::net::kModelRestartBehind));
+}

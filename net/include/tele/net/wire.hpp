@@ -580,6 +580,24 @@ size_t payloadSize(MsgType t) noexcept;
   return static_cast<int32_t>(a - b);
 }
 
+// The order of a slave's model estimates: one newer than the last admitted is admitted, and so
+// is one far behind it (kModelRestartBehind: a restarted slave, whose count began again); a late
+// or replayed one is not. Real-time safe.
+class EstimateOrder {
+ public:
+  [[nodiscard]] bool admit(uint32_t seq) noexcept {
+    const int32_t ahead = have_ ? seqDiff(seq, last_) : 1;
+    if (ahead <= 0 && ahead > -kModelRestartBehind) return false;
+    have_ = true;
+    last_ = seq;
+    return true;
+  }
+
+ private:
+  bool have_ = false;
+  uint32_t last_ = 0;
+};
+
 // Per-reason counters of rejected datagrams; one writer thread, any reader.
 class RejectCounters {
  public:
