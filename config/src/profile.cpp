@@ -202,6 +202,7 @@ void addLinkDirectionKeys(std::vector<KeyDef>& s, const std::string& prefix, boo
       {"delay_ms", &D::delay_ms, 0, 10000},
       {"jitter_ms", &D::jitter_ms, 0, 1000},
       {"loss", &D::loss, 0, 1},
+      {"loss_burst", &D::loss_burst, 1, 1e4},
       {"reorder", &D::reorder, 0, 1},
       {"reorder_ms", &D::reorder_ms, 0, 10000},
       {"duplicate", &D::duplicate, 0, 1},
@@ -692,6 +693,17 @@ void validate(const Profile& p, const std::string& where) {
     throw ConfigError(
         where + ": key 'fts.rate_hz' = " + showDouble(p.fts.rate_hz) +
         " must divide slave.control_rate_hz = " + showDouble(p.slave.control_rate_hz));
+  }
+  for (const auto& [dir, d] :
+       {std::pair{"to_slave", &p.link.to_slave}, std::pair{"to_master", &p.link.to_master}}) {
+    // Bursts of mean length L reach an average loss of at most L / (L + 1) (the chain leaves
+    // its good state after every datagram).
+    if (d->loss_burst > 1.0 && d->loss > d->loss_burst / (d->loss_burst + 1.0)) {
+      throw ConfigError(where + ": key 'link." + dir + ".loss' = " + showDouble(d->loss) +
+                        " cannot be reached in bursts of link." + dir + ".loss_burst = " +
+                        showDouble(d->loss_burst) + " datagrams (at most L / (L + 1) = " +
+                        showDouble(d->loss_burst / (d->loss_burst + 1.0)) + ")");
+    }
   }
   if (p.link.enabled && p.link.host == p.net.slave_host &&
       p.link.master_port == p.net.slave_control_port) {

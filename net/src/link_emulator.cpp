@@ -11,6 +11,13 @@
 namespace tele::net {
 
 LinkShaper::LinkShaper(const LinkDirectionParams& params, uint64_t seed) : p_(params), rng_(seed) {
+  if (p_.loss_burst > 1.0) {
+    // The Gilbert chain loses every datagram in its bad state and none in its good one. Bad runs
+    // last 1/P(bad->good) datagrams on average, and the chain is bad a share
+    // P(good->bad) / (P(good->bad) + P(bad->good)) of the time: the average loss.
+    p_bad_good_ = 1.0 / p_.loss_burst;
+    p_good_bad_ = std::min(1.0, p_.loss * p_bad_good_ / std::max(1e-12, 1.0 - p_.loss));
+  }
   if (p_.bandwidth_mbps > 0.0) {
     bytes_per_ns_ = p_.bandwidth_mbps * 1e6 / 8.0 / 1e9;
     burst_bytes_ = p_.burst_kb * 1024.0;
@@ -38,12 +45,19 @@ int64_t LinkShaper::bottleneckDeparture(int64_t arrival_ns, size_t bytes) {
   return depart;
 }
 
+bool LinkShaper::lost() {
+  if (p_.loss <= 0.0) return false;
+  if (p_.loss_burst <= 1.0) return uniform_(rng_) < p_.loss;
+  bad_ = uniform_(rng_) < (bad_ ? 1.0 - p_bad_good_ : p_good_bad_);
+  return bad_;
+}
+
 int LinkShaper::admit(int64_t arrival_ns, size_t bytes, std::array<int64_t, 2>& release_ns,
                       bool priority) {
   ++stats_.received;
   stats_.bytes_received += bytes;
   // Random loss, before the bottleneck.
-  if (p_.loss > 0.0 && uniform_(rng_) < p_.loss) {
+  if (lost()) {
     ++stats_.dropped_loss;
     return 0;
   }
@@ -222,6 +236,7 @@ nlohmann::json LinkShaper::json() const {
                          {{"delay_ms", p_.delay_ms},
                           {"jitter_ms", p_.jitter_ms},
                           {"loss", p_.loss},
+                          {"loss_burst", p_.loss_burst},
                           {"reorder", p_.reorder},
                           {"duplicate", p_.duplicate},
                           {"bandwidth_mbps", p_.bandwidth_mbps},

@@ -4,6 +4,7 @@
 #include <asio/steady_timer.hpp>
 #include <cmath>
 #include <thread>
+#include <utility>
 #include <vector>
 
 #include "tele/core/clock.hpp"
@@ -89,6 +90,42 @@ TEST_CASE("loss follows the configured probability") {
   const double rate = static_cast<double>(s.stats().dropped_loss) / n;
   // Binomial sd is sqrt(0.21/n) = 0.002; allow 5 sd.
   CHECK(rate == doctest::Approx(0.3).epsilon(0.035));
+}
+
+// Runs of lost datagrams among `count` sent through a shaper: the loss rate and the mean run.
+std::pair<double, double> lossRuns(LinkShaper& s, int count) {
+  std::array<int64_t, 2> rel{};
+  int lost = 0, runs = 0;
+  bool in_run = false;
+  for (int i = 0; i < count; ++i) {
+    const bool gone = s.admit(sToNs(1.0) + int64_t{i} * 100'000, 1200, rel) == 0;
+    lost += gone ? 1 : 0;
+    runs += gone && !in_run ? 1 : 0;
+    in_run = gone;
+  }
+  return {static_cast<double>(lost) / count, runs > 0 ? static_cast<double>(lost) / runs : 0.0};
+}
+
+TEST_CASE("bursty loss keeps the average rate and has the configured mean run") {
+  constexpr int kN = 1'000'000;
+  LinkDirectionParams p;
+  p.loss = 0.05;
+  {
+    // Independent: runs are as long as chance makes them, 1 / (1 - loss) on average.
+    LinkShaper s(p, 5);
+    const auto [rate, run] = lossRuns(s, kN);
+    CHECK(rate == doctest::Approx(0.05).epsilon(0.03));
+    CHECK(run == doctest::Approx(1.0 / 0.95).epsilon(0.03));
+  }
+  for (const double burst : {4.0, 20.0}) {
+    CAPTURE(burst);
+    p.loss_burst = burst;
+    LinkShaper s(p, 6);
+    const auto [rate, run] = lossRuns(s, kN);
+    CHECK(rate == doctest::Approx(0.05).epsilon(0.1));
+    CHECK(run == doctest::Approx(burst).epsilon(0.05));
+    CHECK(s.stats().dropped_loss == static_cast<uint64_t>(std::llround(rate * kN)));
+  }
 }
 
 TEST_CASE("reordering holds datagrams back so later ones overtake them") {

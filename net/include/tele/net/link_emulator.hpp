@@ -1,6 +1,8 @@
 // Link emulator: the wide-area link between master and slave, reproduced on one machine.
 //
-// LinkShaper decides, per direction, what happens to each datagram: Bernoulli loss, a FIFO
+// LinkShaper decides, per direction, what happens to each datagram: loss (independent, or in
+// bursts: a two-state Gilbert chain stepped per datagram, keyed by the average loss and the mean
+// burst length), a FIFO
 // bottleneck with a token-bucket bandwidth cap and a bounded queue (tail drop), then a fixed
 // propagation delay plus Gaussian jitter (σ = jitter_ms, truncated at ±3σ; order is preserved
 // unless reordering is asked for), reordering (a datagram held back reorder_ms so later ones
@@ -33,7 +35,8 @@ namespace tele::net {
 struct LinkDirectionParams {
   double delay_ms = 5.0;        // one-way propagation delay
   double jitter_ms = 0.0;       // σ of the Gaussian delay variation
-  double loss = 0.0;            // probability a datagram is lost (0..1)
+  double loss = 0.0;            // probability a datagram is lost (0..1), on average
+  double loss_burst = 1.0;      // mean length of a run of lost datagrams; 1 = independent loss
   double reorder = 0.0;         // probability a datagram is held back and overtaken (0..1)
   double reorder_ms = 2.0;      // how long a reordered datagram is held back
   double duplicate = 0.0;       // probability a datagram is delivered twice (0..1)
@@ -75,11 +78,16 @@ class LinkShaper {
 
  private:
   int64_t bottleneckDeparture(int64_t arrival_ns, size_t bytes);
+  bool lost();
 
   LinkDirectionParams p_;
   std::mt19937_64 rng_;
   std::uniform_real_distribution<double> uniform_{0.0, 1.0};
   std::normal_distribution<double> gauss_{0.0, 1.0};
+  // The burst chain: P(good -> bad) and P(bad -> good) per datagram, and its state.
+  double p_good_bad_ = 0.0;
+  double p_bad_good_ = 1.0;
+  bool bad_ = false;
   // Token bucket and bottleneck queue.
   double bytes_per_ns_ = 0.0;
   double burst_bytes_ = 0.0;
