@@ -186,7 +186,7 @@ int main(int argc, char** argv) {
           throw tele::Error("run " + run_name + " (" + pt.describe() + ") failed: " + res.failure +
                             "; log: " + res.log.string());
         }
-        runs.push_back(sw::readRunMetrics(res.master));
+        runs.push_back(sw::readRunMetrics(res.master, res.slave));
 
         // Progress: this run's FT delay, and the time left at the mean pace so far.
         ++done;

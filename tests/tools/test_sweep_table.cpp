@@ -73,6 +73,15 @@ TEST_CASE("a master.json without the video keys reads as NaN, never throws") {
   CHECK(std::isnan(odd.values.at("ft_delay_ms_p50")));
   const RunMetrics odd2 = readRunMetrics({{"ft_delay_ms", 4}});
   CHECK(std::isnan(odd2.values.at("ft_delay_ms_p50")));
+  CHECK(std::isnan(odd2.values.at("frames_shown_pct")));  // no slave.json
+}
+
+TEST_CASE("the frames shown are the master's decoded over the slave's sent") {
+  const RunMetrics m = readRunMetrics({{"frames_decoded", 90}}, {{"frames_sent", 120}});
+  CHECK(m.values.at("frames_sent") == 120);
+  CHECK(m.values.at("frames_shown_pct") == doctest::Approx(75.0));
+  const RunMetrics none = readRunMetrics({{"frames_decoded", 0}}, {{"frames_sent", 0}});
+  CHECK(std::isnan(none.values.at("frames_shown_pct")));  // video off: nothing sent
 }
 
 TEST_CASE("a row holds the point's settings, medians over repeats and the derived columns") {

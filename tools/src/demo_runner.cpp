@@ -78,6 +78,7 @@ DemoResult runDemoSession(const fs::path& demo, const DemoSession& session, Stop
   if (res.failure.empty()) {
     try {
       res.master = readJsonFile((session.dir / "master.json").string());
+      res.slave = readJsonFile((session.dir / "slave.json").string());
     } catch (const Error& err) {
       res.failure = err.what();
     }

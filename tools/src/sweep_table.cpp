@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <set>
 #include <sstream>
 
 #include "tele/tools/table.hpp"
@@ -45,6 +46,16 @@ const std::vector<MetricPath>& metricPaths() {
   return kPaths;
 }
 
+// The number at `path` in `j`, NaN where a level is missing or the value is not a number.
+double numberAt(const nlohmann::json& j, const std::vector<const char*>& path) {
+  const nlohmann::json* node = &j;
+  for (const char* key : path) {
+    if (!node->is_object() || !node->contains(key)) return kNaN;
+    node = &(*node)[key];
+  }
+  return node->is_number() ? node->get<double>() : kNaN;
+}
+
 // Axis keys that a required column already shows.
 bool shownByRequiredColumns(const std::string& key) {
   static const std::vector<std::string> kShown = {
@@ -57,7 +68,7 @@ const std::vector<std::string>& extraColumns() {
   static const std::vector<std::string> kExtra = {
       "repeats",         "link_delay_ms",    "ft_samples_lost",      "ft_delay_samples",
       "ft_delay_ms_p90", "ft_delay_ms_p999", "video_latency_ms_p99", "video_latency_ms_max",
-      "decode_ms_p99"};
+      "decode_ms_p99",   "frames_sent",      "frames_shown_pct"};
   return kExtra;
 }
 
@@ -93,20 +104,12 @@ const std::vector<std::string>& requiredColumns() {
   return kRequired;
 }
 
-RunMetrics readRunMetrics(const nlohmann::json& master) {
+RunMetrics readRunMetrics(const nlohmann::json& master, const nlohmann::json& slave) {
   RunMetrics m;
-  for (const auto& [column, path] : metricPaths()) {
-    // Walk the path without ever throwing: a missing level is a missing figure.
-    const nlohmann::json* node = &master;
-    for (const char* key : path) {
-      if (!node->is_object() || !node->contains(key)) {
-        node = nullptr;
-        break;
-      }
-      node = &(*node)[key];
-    }
-    m.values[column] = node && node->is_number() ? node->get<double>() : kNaN;
-  }
+  for (const auto& [column, path] : metricPaths()) m.values[column] = numberAt(master, path);
+  const double sent = numberAt(slave, {"frames_sent"});
+  m.values["frames_sent"] = sent;
+  m.values["frames_shown_pct"] = sent > 0 ? 100.0 * m.values["frames_decoded"] / sent : kNaN;
   return m;
 }
 
@@ -135,13 +138,17 @@ Row makeRow(const Point& point, const Profile& p, const std::vector<RunMetrics>&
   r.numbers["link_delay_ms"] = link_ms;
 
   // Medians over the repeats, figure by figure.
-  for (const auto& mp : metricPaths()) {
+  std::set<std::string> columns;
+  for (const auto& run : runs) {
+    for (const auto& [column, value] : run.values) columns.insert(column);
+  }
+  for (const auto& column : columns) {
     std::vector<double> v;
     for (const auto& run : runs) {
-      const auto it = run.values.find(mp.column);
+      const auto it = run.values.find(column);
       v.push_back(it == run.values.end() ? kNaN : it->second);
     }
-    r.numbers[mp.column] = median(std::move(v));
+    r.numbers[column] = median(std::move(v));
   }
 
   // Derived from the medians (both are monotonic in them, so this is their median too).

@@ -65,13 +65,15 @@ struct DemoResult {
   bool interrupted = false;   // a stop signal arrived while it ran
   std::string failure;        // why the session failed, one line; empty when it succeeded
   nlohmann::json master;      // DIR/master.json when it succeeded
+  nlohmann::json slave;       // DIR/slave.json when it succeeded
   double wall_s = 0.0;        // how long the session took
   std::filesystem::path log;  // DIR/demo.log: tele-demo's own output
 };
 
 // Runs one session and checks it: exited with code 0 within --duration + kRunTimeout_s,
-// master.json, slave.json (and link.json when expected) written, master.json readable. Throws
-// tele::Error only when tele-demo cannot be started; every other failure is in the result.
+// master.json, slave.json (and link.json when expected) written, master.json and slave.json
+// readable. Throws tele::Error only when tele-demo cannot be started; every other failure is in the
+// result.
 DemoResult runDemoSession(const std::filesystem::path& demo, const DemoSession& session,
                           StopSignals& stop);
 

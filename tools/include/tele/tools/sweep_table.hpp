@@ -29,8 +29,10 @@ const std::vector<std::string>& requiredColumns();
 struct RunMetrics {
   std::map<std::string, double> values;
 };
-// Never throws on a missing or mistyped key.
-RunMetrics readRunMetrics(const nlohmann::json& master);
+// The figures of master.json, and from slave.json the frames sent and the share of them shown
+// (frames_shown_pct: decoded over sent). Never throws on a missing or mistyped key.
+RunMetrics readRunMetrics(const nlohmann::json& master,
+                          const nlohmann::json& slave = nlohmann::json::object());
 
 // One row of sweep.csv: a grid point, its effective settings and its medians.
 struct Row {
