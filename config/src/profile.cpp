@@ -696,13 +696,16 @@ void validate(const Profile& p, const std::string& where) {
   }
   for (const auto& [dir, d] :
        {std::pair{"to_slave", &p.link.to_slave}, std::pair{"to_master", &p.link.to_master}}) {
-    // Bursts of mean length L reach an average loss of at most L / (L + 1) (the chain leaves
-    // its good state after every datagram).
-    if (d->loss_burst > 1.0 && d->loss > d->loss_burst / (d->loss_burst + 1.0)) {
-      throw ConfigError(where + ": key 'link." + dir + ".loss' = " + showDouble(d->loss) +
-                        " cannot be reached in bursts of link." + dir + ".loss_burst = " +
-                        showDouble(d->loss_burst) + " datagrams (at most L / (L + 1) = " +
-                        showDouble(d->loss_burst / (d->loss_burst + 1.0)) + ")");
+    // Bursts are bursts only from the mean run independent loss has, 1 / (1 - loss): shorter
+    // ones would spread the losses more evenly than chance. (From there on the chain reaches
+    // any average loss: it needs L >= loss / (1 - loss).)
+    if (d->loss_burst > 1.0 && d->loss > 0.0 && d->loss < 1.0 &&
+        d->loss_burst < 1.0 / (1.0 - d->loss)) {
+      throw ConfigError(where + ": key 'link." + dir +
+                        ".loss_burst' = " + showDouble(d->loss_burst) +
+                        " is shorter than independent loss's mean run " + "at link." + dir +
+                        ".loss = " + showDouble(d->loss) + " (1 / (1 - loss) = " +
+                        showDouble(1.0 / (1.0 - d->loss)) + "); 1 selects independent loss");
     }
   }
   if (p.link.enabled && p.link.host == p.net.slave_host &&

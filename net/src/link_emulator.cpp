@@ -47,6 +47,7 @@ int64_t LinkShaper::bottleneckDeparture(int64_t arrival_ns, size_t bytes) {
 
 bool LinkShaper::lost() {
   if (p_.loss <= 0.0) return false;
+  if (p_.loss >= 1.0) return true;
   if (p_.loss_burst <= 1.0) return uniform_(rng_) < p_.loss;
   bad_ = uniform_(rng_) < (bad_ ? 1.0 - p_bad_good_ : p_good_bad_);
   return bad_;

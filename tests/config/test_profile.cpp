@@ -180,13 +180,15 @@ TEST_CASE("threading, video and sweep keys") {
   CHECK(refused("video.width=641").find("video.width") != std::string::npos);
   CHECK(refused("sweep.grid=3").find("sweep.grid") != std::string::npos);
   CHECK(refused("net.slave_video_port=47010").find("slave_video_port") != std::string::npos);
-  // Bursts of 2 datagrams on average reach at most 2/3 loss.
+  // At 70 % loss independent runs last 3.3 datagrams on average: bursts must be longer.
   CHECK_THROWS_WITH_AS(loadProfile("default", {"link.loss_burst=2", "link.loss=0.7"}),
-                       doctest::Contains("link.to_slave.loss' = 0.7 cannot be reached"),
+                       doctest::Contains("link.to_slave.loss_burst' = 2.0 is shorter"),
                        ConfigError);
-  CHECK(loadProfile("default", {"link.loss_burst=2", "link.loss=0.6"}).link.to_master.loss_burst ==
-        2.0);
+  CHECK(loadProfile("default", {"link.loss_burst=4", "link.loss=0.7"}).link.to_master.loss_burst ==
+        4.0);
   CHECK(refused("link.loss_burst=0.5").find("link.loss_burst") != std::string::npos);
+  CHECK_THROWS_WITH_AS(loadProfile("default", {"link.loss_burst=1.5", "link.loss=0.5"}),
+                       doctest::Contains("(1 / (1 - loss) = 2.0)"), ConfigError);
 }
 
 TEST_CASE("the slave and the link keep off the master's CPUs by default") {

@@ -114,16 +114,18 @@ TEST_CASE("bursty loss keeps the average rate and has the configured mean run") 
     // Independent: runs are as long as chance makes them, 1 / (1 - loss) on average.
     LinkShaper s(p, 5);
     const auto [rate, run] = lossRuns(s, kN);
-    CHECK(rate == doctest::Approx(0.05).epsilon(0.03));
-    CHECK(run == doctest::Approx(1.0 / 0.95).epsilon(0.03));
+    // Binomial sd of the rate: sqrt(0.05 * 0.95 / 1e6) = 0.0002.
+    CHECK(std::abs(rate - 0.05) < 0.002);
+    CHECK(std::abs(run - 1.0 / 0.95) < 0.01);
   }
   for (const double burst : {4.0, 20.0}) {
     CAPTURE(burst);
     p.loss_burst = burst;
     LinkShaper s(p, 6);
     const auto [rate, run] = lossRuns(s, kN);
-    CHECK(rate == doctest::Approx(0.05).epsilon(0.1));
-    CHECK(run == doctest::Approx(burst).epsilon(0.05));
+    // About 1e6 * 0.05 / burst runs of geometric length: the rate's sd is about 0.0014 at 20.
+    CHECK(std::abs(rate - 0.05) < 0.005);
+    CHECK(std::abs(run - burst) < 0.05 * burst);
     CHECK(s.stats().dropped_loss == static_cast<uint64_t>(std::llround(rate * kN)));
   }
 }

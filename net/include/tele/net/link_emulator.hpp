@@ -36,7 +36,7 @@ struct LinkDirectionParams {
   double delay_ms = 5.0;        // one-way propagation delay
   double jitter_ms = 0.0;       // σ of the Gaussian delay variation
   double loss = 0.0;            // probability a datagram is lost (0..1), on average
-  double loss_burst = 1.0;      // mean length of a run of lost datagrams; 1 = independent loss
+  double loss_burst = 1.0;      // 1: independent loss; more: bursts of this mean length
   double reorder = 0.0;         // probability a datagram is held back and overtaken (0..1)
   double reorder_ms = 2.0;      // how long a reordered datagram is held back
   double duplicate = 0.0;       // probability a datagram is delivered twice (0..1)
