@@ -10,12 +10,9 @@ ForceMapping::ForceMapping(const ForceMappingParams& params)
 Vec3 ForceMapping::limitRate(const Vec3& wanted, double dt_s, double rate_N_per_s) noexcept {
   // !(dt_s > 0) also catches a NaN dt, which would otherwise latch NaN into last_ for good.
   if (!(rate_N_per_s > 0.0) || !(dt_s > 0.0)) return wanted;
-  const Vec3 step = wanted - last_;
-  const double max_step = rate_N_per_s * dt_s;
-  const double n = step.norm();
-  if (n <= max_step) return wanted;
-  ++rate_limited_;
-  return last_ + step * (max_step / n);
+  const Vec3 out = stepToward(last_, wanted, rate_N_per_s * dt_s);
+  if (out != wanted) ++rate_limited_;
+  return out;
 }
 
 Vec3 ForceMapping::map(const Wrench& w_sensor, const Quat& R_base_sensor, double dt_s) noexcept {

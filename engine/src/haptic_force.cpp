@@ -87,19 +87,12 @@ int64_t HapticForce::tick(const TickInfo& t, bool device_ok, HapticDevice& dev,
   // immediate: a slower cut would give out energy the budget does not have).
   Vec3 f = f_mapped;
   if (pc_ != nullptr) {
-    const Vec3 step = f_mapped - f_prev_;
-    const double max_step = max_rate_N_per_s_ * dt_s_;
-    if (max_rate_N_per_s_ > 0.0 && step.norm() > max_step) {
-      f = f_prev_ + step * (max_step / step.norm());
-    }
+    if (max_rate_N_per_s_ > 0.0) f = stepToward(f_prev_, f_mapped, max_rate_N_per_s_ * dt_s_);
     if (switching_) {
-      const Vec3 d = f - f_prev_;
-      const double max_switch = switch_rate_N_per_s_ * dt_s_;
-      if (d.norm() > max_switch) {
-        f = f_prev_ + d * (max_switch / d.norm());
-      } else {
-        switching_ = false;
-      }
+      // The model/measured switch goes at its own, slower rate, until that no longer binds.
+      const Vec3 slowed = stepToward(f_prev_, f, switch_rate_N_per_s_ * dt_s_);
+      switching_ = slowed != f;
+      f = slowed;
     }
     f = pc_->tick(p_stylus, f, device_ok);
   }

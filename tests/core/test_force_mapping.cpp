@@ -224,3 +224,10 @@ TEST_CASE("force mapping: a non-finite dt does not poison the state") {
   CHECK(after.allFinite());
   CHECK((after - before).norm() <= 2.0 + 1e-12);
 }
+
+TEST_CASE("stepToward reaches a near target and steps towards a far one by the bound") {
+  const tele::Vec3 from(1, 0, 0);
+  CHECK(tele::stepToward(from, tele::Vec3(1, 0.5, 0), 1.0) == tele::Vec3(1, 0.5, 0));
+  CHECK(tele::stepToward(from, tele::Vec3(1, 0, 4), 1.0).isApprox(tele::Vec3(1, 0, 1)));
+  CHECK(tele::stepToward(from, from, 0.0) == from);  // no step, no division by zero
+}

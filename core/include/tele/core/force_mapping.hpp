@@ -22,6 +22,14 @@ struct ForceMappingParams {
   Quat R_base_device = Quat::Identity();   // device frame in the base frame (as for motion)
 };
 
+// `to`, or the point `max_step` from `from` towards it when `to` is farther: one tick of a rate
+// limit. Real-time safe.
+[[nodiscard]] inline Vec3 stepToward(const Vec3& from, const Vec3& to, double max_step) noexcept {
+  const Vec3 d = to - from;
+  const double n = d.norm();
+  return n <= max_step ? to : Vec3(from + d * (max_step / n));
+}
+
 class ForceMapping {
  public:
   explicit ForceMapping(const ForceMappingParams& params);
